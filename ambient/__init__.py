@@ -1,0 +1,42 @@
+"""ambient: controller design for systems on manifolds in ambient Euclidean coordinates.
+
+Implements Chang, "Controller Design for Systems on Manifolds in Euclidean Space" (CDC 2017).
+float64 is enabled on import.
+"""
+
+from . import _config  # noqa: F401  (enables float64 before anything else runs)
+from ._controller import AbstractController as AbstractController
+from ._controller import AbstractStaticController as AbstractStaticController
+from ._errors import AmbientError as AmbientError
+from ._errors import GainConditionError as GainConditionError
+from ._errors import NonFiniteError as NonFiniteError
+from ._errors import NotEquilibriumError as NotEquilibriumError
+from ._errors import NotOnManifoldError as NotOnManifoldError
+from ._errors import NotStabilizableError as NotStabilizableError
+from ._errors import ReferenceTrajectoryError as ReferenceTrajectoryError
+from ._errors import ShapeError as ShapeError
+from ._errors import SimulationError as SimulationError
+from ._simulate import simulate as simulate
+from ._simulate import solve_closed_loop as solve_closed_loop
+from ._solvers import RK4 as RK4
+from ._system import AbstractSystem as AbstractSystem
+from ._trajectory import Trajectory as Trajectory
+from .manifolds import so3 as so3
+from .models.rigid_body import RigidBody as RigidBody
+from .models.rigid_body import pack_state as pack_state
+from .models.rigid_body import unpack_state as unpack_state
+from .models.rigid_body_control import PDStabilizer as PDStabilizer
+from .models.rigid_body_control import PIDStabilizer as PIDStabilizer
+from .models.rigid_body_control import TorqueFree as TorqueFree
+from .models.rigid_body_control import TrackingCompensatedPD as TrackingCompensatedPD
+from .models.rigid_body_control import TrackingCompensatedPID as TrackingCompensatedPID
+from .models.rigid_body_control import TrackingPD as TrackingPD
+from .models.rigid_body_control import TrackingPDCrossTerm as TrackingPDCrossTerm
+from .models.rigid_body_control import pd_matrix as pd_matrix
+from .models.rigid_body_control import pid_matrix as pid_matrix
+from .models.rigid_body_control import tracking_epsilon_bound as tracking_epsilon_bound
+from .models.rigid_body_reference import RigidBodyReference as RigidBodyReference
+from .models.rigid_body_reference import constant_reference as constant_reference
+from .models.rigid_body_reference import paper_reference as paper_reference
+
+__version__ = "0.1.0"

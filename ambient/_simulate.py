@@ -1,0 +1,130 @@
+"""Closed-loop simulation on diffrax.
+
+:func:`solve_closed_loop` is the pure, single-trajectory core: batch it with ``jax.vmap``.
+:func:`simulate` validates inputs, runs the core once and wraps the result in a
+:class:`~ambient.Trajectory`.
+"""
+
+from __future__ import annotations
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._controller import AbstractController
+from ._errors import ShapeError, SimulationError
+from ._solvers import RK4
+from ._system import AbstractSystem
+from ._trajectory import Trajectory
+from ._validate import check_finite, shape_str
+
+
+def _stepping(solver, dt, rtol, atol):
+    if dt is None:
+        if isinstance(solver, RK4):
+            raise ValueError("RK4 has no error estimate: give a fixed step dt=... to use it.")
+        return diffrax.PIDController(rtol=rtol, atol=atol)
+    return diffrax.ConstantStepSize()
+
+
+@eqx.filter_jit
+def solve_closed_loop(
+    system: AbstractSystem,
+    controller: AbstractController,
+    x0: jax.Array,
+    ts: jax.Array,
+    solver: diffrax.AbstractSolver,
+    stepsize_controller: diffrax.AbstractStepSizeController,
+    dt0: float | None,
+    max_steps: int,
+):
+    """Integrate ``dx/dt = system.vector_field(x, controller(t, x, z))`` with the controller
+    state ``z``, saving at ``ts``.
+
+    Works on one initial state ``x0`` (shape ``(n,)``); ``jax.vmap`` it over ``x0`` for a batch.
+    Never raises on a failed solve.
+
+    **Returns:** ``(xs, zs, us, ok)``: shapes ``(T, n)``, ``(T, p)``, ``(T, m)``, and a boolean
+    that is ``True`` when diffrax reported success and every saved value is finite. After a
+    failure diffrax fills the remaining rows with ``inf``.
+    """
+    n = x0.shape[0]
+
+    def field(t, y, args):
+        x, z = y[:n], y[n:]
+        u = controller(t, x, z)
+        return jnp.concatenate([system.vector_field(x, u), controller.state_rate(t, x, z)])
+
+    y0 = jnp.concatenate([x0, controller.init_state()])
+    sol = diffrax.diffeqsolve(
+        diffrax.ODETerm(field),
+        solver,
+        t0=ts[0],
+        t1=ts[-1],
+        dt0=dt0,
+        y0=y0,
+        saveat=diffrax.SaveAt(ts=ts),
+        stepsize_controller=stepsize_controller,
+        max_steps=max_steps,
+        throw=False,
+    )
+    ys = sol.ys
+    xs, zs = ys[:, :n], ys[:, n:]
+    us = jax.vmap(controller)(ts, xs, zs)
+    ok = (sol.result == diffrax.RESULTS.successful) & jnp.all(jnp.isfinite(ys))
+    return xs, zs, us, ok
+
+
+def simulate(
+    system: AbstractSystem,
+    controller: AbstractController,
+    x0,
+    ts,
+    *,
+    solver: diffrax.AbstractSolver | None = None,
+    dt: float | None = None,
+    rtol: float = 1e-9,
+    atol: float = 1e-10,
+    max_steps: int = 200_000,
+    manifold_tol: float | None = 1e-6,
+    throw: bool = True,
+) -> Trajectory:
+    """Simulate a closed loop from one initial state.
+
+    **Arguments:**
+
+    - ``system``: the ambient system integrated (e.g. :class:`~ambient.RigidBody`, whose
+      ``k_e`` sets the constraint term).
+    - ``controller``: any :class:`~ambient.AbstractController`.
+    - ``x0``: initial state, shape ``(n,)``.
+    - ``ts``: save times, shape ``(T,)``, increasing, ``T >= 2``; the run spans
+      ``[ts[0], ts[-1]]``.
+    - ``solver``: a diffrax solver (default :class:`diffrax.Tsit5`).
+    - ``dt``: ``None`` for adaptive steps with tolerances ``rtol``/``atol``, or a fixed step.
+    - ``manifold_tol``: how far ``x0`` may be from the state manifold; ``None`` allows any.
+    - ``throw``: raise :class:`~ambient.SimulationError` on a failed run. With ``False`` the
+      trajectory is returned with ``status`` set instead.
+
+    **Returns:** a :class:`~ambient.Trajectory`.
+
+    **Raises:** :class:`~ambient.ShapeError`, :class:`~ambient.NonFiniteError`,
+    :class:`~ambient.NotOnManifoldError` on bad input; :class:`~ambient.SimulationError`.
+    """
+    x0 = system.check_state(x0, manifold_tol)
+    ts = jnp.asarray(ts, dtype=jnp.float64)
+    if ts.ndim != 1 or ts.shape[0] < 2:
+        raise ShapeError(f"ts must have shape (T,) with T >= 2, got shape {shape_str(ts.shape)}.")
+    check_finite("ts", ts)
+    if not bool(jnp.all(jnp.diff(ts) > 0)):
+        raise ValueError("ts must be strictly increasing.")
+    if dt is not None and not (np.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt must be a positive number or None, got {dt!r}.")
+    solver = diffrax.Tsit5() if solver is None else solver
+    stepping = _stepping(solver, dt, rtol, atol)
+    xs, zs, us, ok = solve_closed_loop(system, controller, x0, ts, solver, stepping, dt, max_steps)
+    traj = Trajectory.from_arrays(system, controller, ts, xs, zs, us, bool(ok))
+    if throw and traj.status != "success":
+        raise SimulationError(traj.message)
+    return traj

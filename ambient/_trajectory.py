@@ -1,0 +1,82 @@
+"""The result of a simulation. Plotting lives in :mod:`ambient.plot`."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from collections.abc import Sequence
+
+import jax
+import numpy as np
+
+
+@dataclasses.dataclass(frozen=True)
+class Trajectory:
+    """A simulated closed-loop trajectory, as NumPy arrays.
+
+    **Attributes:**
+
+    - ``ts``: save times, shape ``(T,)``.
+    - ``xs``: states, shape ``(T, n)``; ``us``: inputs, shape ``(T, m)``; ``zs``: controller
+      states, shape ``(T, p)`` (``p = 0`` for static controllers).
+    - ``x_refs``: the controller's reference states, shape ``(T, n)``.
+    - ``metrics``: named errors against the reference, each shape ``(T,)``; for the rigid
+      body ``err_R``, ``err_Omega`` and ``drift`` (see :meth:`RigidBody.metrics`).
+    - ``status``: ``"success"`` or ``"failed"``; ``t_failure``: the first save time whose
+      state is not finite (``nan`` when none is).
+    """
+
+    ts: np.ndarray
+    xs: np.ndarray
+    us: np.ndarray
+    zs: np.ndarray
+    x_refs: np.ndarray
+    metrics: dict[str, np.ndarray]
+    status: str
+    t_failure: float
+
+    @classmethod
+    def from_arrays(cls, system, controller, ts, xs, zs, us, ok: bool) -> Trajectory:
+        x_refs, _ = jax.vmap(controller.reference)(ts)
+        metrics = jax.vmap(system.metrics)(xs, x_refs)
+        ts, xs = np.asarray(ts), np.asarray(xs)
+        finite = np.all(np.isfinite(xs), axis=1)
+        t_failure = float(ts[np.argmin(finite)]) if not finite.all() else float("nan")
+        return cls(
+            ts=ts,
+            xs=xs,
+            us=np.asarray(us),
+            zs=np.asarray(zs),
+            x_refs=np.asarray(x_refs),
+            metrics={k: np.asarray(v) for k, v in metrics.items()},
+            status="success" if ok else "failed",
+            t_failure=t_failure,
+        )
+
+    @property
+    def message(self) -> str:
+        if self.status == "success":
+            return f"Simulation succeeded on [{self.ts[0]:g}, {self.ts[-1]:g}]."
+        where = (
+            f"; the state is non-finite from t = {self.t_failure:g}"
+            if np.isfinite(self.t_failure)
+            else "; the solver stopped (step limit or step size)"
+        )
+        return f"Simulation on [{self.ts[0]:g}, {self.ts[-1]:g}] failed{where}."
+
+    def to_csv(self, path: str | os.PathLike, columns: Sequence[str] | None = None) -> None:
+        """Write ``t`` and the chosen metrics (default: all, in order) as a CSV file."""
+        columns = list(self.metrics) if columns is None else list(columns)
+        missing = [c for c in columns if c not in self.metrics]
+        if missing:
+            raise KeyError(f"Unknown metrics {missing}; available: {list(self.metrics)}.")
+        data = np.column_stack([self.ts] + [self.metrics[c] for c in columns])
+        np.savetxt(
+            path, data, delimiter=",", header=",".join(["t", *columns]), comments="", fmt="%.17g"
+        )
+
+    def plot(self, **kwargs):
+        """Plot the metrics against time; see :func:`ambient.plot.plot_trajectory`."""
+        from . import plot
+
+        return plot.plot_trajectory(self, **kwargs)

@@ -1,0 +1,3 @@
+"""Manifolds embedded in Euclidean space, one module each."""
+
+from . import so3 as so3

@@ -1,0 +1,251 @@
+"""The rotation group SO(3), as 3x3 matrices inside R^{3x3}.
+
+Conventions
+-----------
+- A rotation is a ``(3, 3)`` array ``R`` with ``R^T R = I`` and ``det R = +1``; it maps body
+  coordinates to spatial ones.
+- ``hat(w) @ v == cross(w, v)`` (the paper's hat map); ``vee`` is its inverse on so(3).
+- A rotation vector ``w`` (shape ``(3,)``) is ``angle * unit_axis``; ``exp(w)`` rotates by
+  ``angle`` about ``unit_axis`` right-handedly.
+- Quaternions are scalar-first, ``wxyz``.
+
+Every function takes a single point (no leading batch axes): batch with ``jax.vmap``. All
+are differentiable, including at angle 0 and angle pi.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._errors import NotOnManifoldError
+from .._validate import check_shape, is_concrete
+
+_BATCH_HINT = "Functions in ambient.so3 take one point; batch with jax.vmap."
+
+# Below this angle the Taylor branches of exp/log are used (their error is O(angle^6)).
+_SMALL_ANGLE = 1e-3
+# Above this angle log recovers the axis from the symmetric part, where sin(angle) -> 0.
+_NEAR_PI_COS = -0.9
+
+
+def _safe_norm(v):
+    # The plain norm has a NaN gradient at 0; this one has gradient 0 there.
+    n2 = jnp.dot(v, v)
+    pos = n2 > 0
+    return jnp.where(pos, jnp.sqrt(jnp.where(pos, n2, 1.0)), 0.0)
+
+
+def _vec3(name, w):
+    return check_shape(name, w, (3,), hint=_BATCH_HINT)
+
+
+def _mat3(name, a):
+    return check_shape(name, a, (3, 3), hint=_BATCH_HINT)
+
+
+def hat(w) -> jax.Array:
+    """Skew-symmetric matrix of a vector: ``hat(w) @ v == cross(w, v)``.
+
+    **Arguments:** ``w``, shape ``(3,)``. **Returns:** shape ``(3, 3)``.
+    """
+    w = _vec3("w", w)
+    z = jnp.zeros((), w.dtype)
+    return jnp.array(
+        [
+            [z, -w[2], w[1]],
+            [w[2], z, -w[0]],
+            [-w[1], w[0], z],
+        ]
+    )
+
+
+def vee(a) -> jax.Array:
+    """Inverse of :func:`hat`, applied to the skew-symmetric part of ``a``.
+
+    ``vee(a) == vee(skew(a))``, so the symmetric part of ``a`` is ignored and
+    ``vee(hat(w)) == w`` exactly.
+
+    **Arguments:** ``a``, shape ``(3, 3)``. **Returns:** shape ``(3,)``.
+    """
+    a = _mat3("a", a)
+    return 0.5 * jnp.array([a[2, 1] - a[1, 2], a[0, 2] - a[2, 0], a[1, 0] - a[0, 1]])
+
+
+def sym(a) -> jax.Array:
+    """Symmetric part ``(a + a^T) / 2`` of a ``(3, 3)`` matrix."""
+    a = _mat3("a", a)
+    return 0.5 * (a + a.T)
+
+
+def skew(a) -> jax.Array:
+    """Skew-symmetric part ``(a - a^T) / 2`` of a ``(3, 3)`` matrix."""
+    a = _mat3("a", a)
+    return 0.5 * (a - a.T)
+
+
+def exp(w) -> jax.Array:
+    """Rotation matrix of a rotation vector (Rodrigues' formula).
+
+    **Arguments:** ``w``, shape ``(3,)``: ``angle * unit_axis``.
+    **Returns:** ``R``, shape ``(3, 3)``.
+    """
+    w = _vec3("w", w)
+    t2 = jnp.dot(w, w)
+    small = t2 < _SMALL_ANGLE**2
+    # Safe argument keeps sqrt and its gradient finite on the branch jnp.where discards.
+    t2_safe = jnp.where(small, 1.0, t2)
+    t = jnp.sqrt(t2_safe)
+    a = jnp.where(small, 1.0 - t2 / 6.0 + t2**2 / 120.0, jnp.sin(t) / t)
+    b = jnp.where(small, 0.5 - t2 / 24.0 + t2**2 / 720.0, (1.0 - jnp.cos(t)) / t2_safe)
+    k = hat(w)
+    return jnp.eye(3, dtype=w.dtype) + a * k + b * (k @ k)
+
+
+def from_axis_angle(axis, angle) -> jax.Array:
+    """Rotation by ``angle`` radians about ``axis`` (shape ``(3,)``, normalised here)."""
+    axis = _vec3("axis", axis)
+    return exp(axis / jnp.linalg.norm(axis) * angle)
+
+
+def log(r) -> jax.Array:
+    """Rotation vector of a rotation matrix, with angle in ``[0, pi]``.
+
+    Inverse of :func:`exp` for angles below pi. At angle exactly pi both ``w`` and ``-w``
+    are valid; one of them is returned. ``r`` is assumed to be a rotation (see
+    :func:`check`); no projection is done.
+
+    **Arguments:** ``r``, shape ``(3, 3)``. **Returns:** ``w``, shape ``(3,)``.
+    """
+    r = _mat3("r", r)
+    s_vec = vee(r)  # sin(angle) * axis
+    c = jnp.clip(0.5 * (jnp.trace(r) - 1.0), -1.0, 1.0)  # cos(angle)
+    s = _safe_norm(s_vec)
+    angle = jnp.arctan2(s, c)
+
+    # Generic and small-angle branch: w = angle / sin(angle) * s_vec.
+    small = angle < _SMALL_ANGLE
+    s_div = jnp.where(small, 1.0, s)
+    a2 = angle**2
+    factor = jnp.where(small, 1.0 + a2 / 6.0 + 7.0 * a2**2 / 360.0, angle / s_div)
+    w_generic = factor * s_vec
+
+    # Near pi sin(angle) vanishes, so read the axis off sym(r) - c I = (1 - c) n n^T, taking
+    # the best-conditioned column and the sign from s_vec.
+    b = sym(r) - c * jnp.eye(3, dtype=r.dtype)
+    i = jnp.argmax(jnp.diag(b))
+    col = b[:, i]
+    col_norm2 = jnp.dot(col, col)
+    near_pi = c < _NEAR_PI_COS
+    col_norm = jnp.sqrt(jnp.where(near_pi & (col_norm2 > 0), col_norm2, 1.0))
+    n = col / col_norm
+    sign = jnp.where(jnp.dot(n, s_vec) < 0, -1.0, 1.0)
+    w_pi = sign * angle * n
+    return jnp.where(near_pi, w_pi, w_generic)
+
+
+def angle(r) -> jax.Array:
+    """Rotation angle of ``r`` in ``[0, pi]`` (the geodesic distance from the identity)."""
+    r = _mat3("r", r)
+    c = jnp.clip(0.5 * (jnp.trace(r) - 1.0), -1.0, 1.0)
+    return jnp.arctan2(_safe_norm(vee(r)), c)
+
+
+def geodesic_distance(r1, r2) -> jax.Array:
+    """Angle of the rotation ``r1^T r2``: the bi-invariant geodesic distance, in ``[0, pi]``."""
+    r1 = _mat3("r1", r1)
+    r2 = _mat3("r2", r2)
+    return angle(r1.T @ r2)
+
+
+def frobenius_distance(r1, r2) -> jax.Array:
+    """Frobenius norm ``||r1 - r2||``; at most ``2 sqrt(2)`` on SO(3) (Lemma ``lemma:prelim``)."""
+    r1 = _mat3("r1", r1)
+    r2 = _mat3("r2", r2)
+    d = (r1 - r2).ravel()
+    return jnp.sqrt(jnp.dot(d, d))
+
+
+def orthogonality_error(a) -> jax.Array:
+    """``||a^T a - I||`` (Frobenius): zero exactly on the orthogonal group O(3)."""
+    a = _mat3("a", a)
+    d = (a.T @ a - jnp.eye(3, dtype=a.dtype)).ravel()
+    return jnp.sqrt(jnp.dot(d, d))
+
+
+def project(a) -> jax.Array:
+    """Nearest rotation to ``a`` in the Frobenius norm (polar decomposition, via SVD).
+
+    **Arguments:** ``a``, shape ``(3, 3)``. **Returns:** a rotation, shape ``(3, 3)``.
+    """
+    a = _mat3("a", a)
+    u, _, vt = jnp.linalg.svd(a)
+    d = jnp.sign(jnp.linalg.det(u @ vt))
+    d = jnp.where(d == 0, 1.0, d)
+    return u @ jnp.diag(jnp.array([1.0, 1.0, d], dtype=a.dtype)) @ vt
+
+
+def from_quaternion_wxyz(q) -> jax.Array:
+    """Rotation matrix of a quaternion ``(w, x, y, z)`` (normalised here), shape ``(4,)``."""
+    q = check_shape("q", q, (4,), hint=_BATCH_HINT)
+    q = q / jnp.linalg.norm(q)
+    w, x, y, z = q
+    return jnp.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def as_quaternion_wxyz(r) -> jax.Array:
+    """Unit quaternion ``(w, x, y, z)`` with ``w >= 0`` of a rotation matrix, shape ``(4,)``."""
+    w = log(r)
+    t = _safe_norm(w)
+    t_safe = jnp.where(t > 0, t, 1.0)
+    axis_scale = jnp.where(t > 0, jnp.sin(0.5 * t) / t_safe, 0.5)
+    return jnp.concatenate([jnp.cos(0.5 * t)[None], axis_scale * w])
+
+
+def random(key) -> jax.Array:
+    """A rotation drawn uniformly (Haar measure) on SO(3).
+
+    **Arguments:** ``key``: a ``jax.random`` key, or an ``int`` seed.
+    **Returns:** shape ``(3, 3)``. For ``N`` draws, ``jax.vmap(so3.random)(jax.random.split(key, N))``.
+    """
+    if isinstance(key, int | np.integer):
+        key = jax.random.PRNGKey(int(key))
+    # A standard normal in R^4, normalised, is uniform on S^3, and S^3 -> SO(3) is Haar.
+    q = jax.random.normal(key, (4,), dtype=jnp.float64)
+    return from_quaternion_wxyz(q)
+
+
+def distance_from_so3(a) -> tuple[jax.Array, jax.Array]:
+    """``(||a^T a - I||, det a)``: how far ``a`` is from being a rotation."""
+    a = _mat3("a", a)
+    return orthogonality_error(a), jnp.linalg.det(a)
+
+
+def is_rotation(a, tol: float = 1e-9) -> jax.Array:
+    """``True`` where ``||a^T a - I|| <= tol`` and ``det a > 0``."""
+    err, det = distance_from_so3(a)
+    return (err <= tol) & (det > 0)
+
+
+def check(a, tol: float = 1e-9, *, name: str = "R") -> jax.Array:
+    """Return ``a`` if it is a rotation within ``tol``; raise :class:`NotOnManifoldError` if not.
+
+    The error states ``||a^T a - I||`` and ``det a``. Value checks need a concrete array; a
+    traced ``a`` (inside ``jit``/``vmap``) has only its shape checked.
+    """
+    a = _mat3(name, a)
+    if is_concrete(a):
+        err, det = (float(v) for v in distance_from_so3(a))
+        if not np.isfinite(err) or err > tol or det <= 0:
+            raise NotOnManifoldError(
+                f"{name} is not a rotation matrix: ||{name}^T {name} - I|| = {err:.3g} "
+                f"(tolerance {tol:.3g}), det {name} = {det:.6g}."
+            )
+    return a

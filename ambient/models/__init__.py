@@ -1,0 +1,1 @@
+"""Models: one module per system, with its controllers beside it."""

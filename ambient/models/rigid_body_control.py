@@ -1,0 +1,311 @@
+"""The paper's controllers for the rigid body ``(rigid:eq)``.
+
+Each checks the gain condition of its theorem when it is built and raises
+:class:`~ambient.GainConditionError` naming the offending eigenvalues or bound. Gains given
+as a scalar ``k`` mean ``k * I``. All inputs ``u`` are the computed-torque input of
+``(rigid:eq)`` (angular acceleration); :meth:`RigidBody.computed_torque` gives the torque.
+
+Throughout, ``Z_k^vee = vee(Skew(R0(t)^T R))`` and ``dOmega = Omega - Omega0(t)``, as in the
+paper's theorem that collects the tracking laws ``(THE:tracking:control:rigid)``.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._controller import AbstractController, AbstractStaticController
+from .._errors import GainConditionError
+from .._validate import (
+    check_hurwitz,
+    check_symmetric_positive_definite,
+    format_values,
+    gain_matrix,
+)
+from ..manifolds import so3
+from .rigid_body import pack_state, unpack_state
+from .rigid_body_reference import RigidBodyReference, constant_reference
+
+
+def pd_matrix(K_P, K_D) -> np.ndarray:
+    """The 6x6 matrix ``[[0, I], [-K_P, -K_D]]`` of ``(point:stab:Hurwitz)``."""
+    K_P = gain_matrix("K_P", K_P)
+    K_D = gain_matrix("K_D", K_D)
+    return np.block([[np.zeros((3, 3)), np.eye(3)], [-K_P, -K_D]])
+
+
+def pid_matrix(K_P, K_I, K_D) -> np.ndarray:
+    """The 9x9 block companion matrix of ``det(l^3 I + l^2 K_D + l K_P + K_I)`` ``(PID:poly)``.
+
+    Its eigenvalues are the roots of that polynomial; it is the closed loop of
+    ``(PID:rigid)`` on the state ``(int Z_k^vee, Z_k^vee, Omega)``.
+    """
+    K_P = gain_matrix("K_P", K_P)
+    K_I = gain_matrix("K_I", K_I)
+    K_D = gain_matrix("K_D", K_D)
+    z, i = np.zeros((3, 3)), np.eye(3)
+    return np.block([[z, i, z], [z, z, i], [-K_I, -K_P, -K_D]])
+
+
+def tracking_epsilon_bound(k_P: float, K_D) -> float:
+    """Theorem ``delta:4``'s bound: ``min{sqrt(k_P), 4 k_P l_min(K_D) / (4 k_P + l_max(K_D)^2)}``."""
+    K_D = gain_matrix("K_D", K_D)
+    eig = np.linalg.eigvalsh(0.5 * (K_D + K_D.T))
+    return float(min(np.sqrt(k_P), 4 * k_P * eig[0] / (4 * k_P + eig[-1] ** 2)))
+
+
+def _check_pd(K_P, K_D):
+    check_hurwitz("[[0, I], [-K_P, -K_D]]", pd_matrix(K_P, K_D), what="(point:stab:Hurwitz)")
+
+
+def _check_pid(K_P, K_I, K_D):
+    m = pid_matrix(K_P, K_I, K_D)
+    check_hurwitz("The PID companion matrix", m, what="roots of (PID:poly)")
+
+
+def _check_kp_kd(k_P, K_D) -> tuple[float, np.ndarray]:
+    k_P = float(k_P)
+    if not np.isfinite(k_P) or k_P <= 0:
+        raise GainConditionError(f"k_P must be a positive number (Theorem delta:3), got {k_P!r}.")
+    K_D = gain_matrix("K_D", K_D)
+    check_symmetric_positive_definite("K_D", K_D)
+    return k_P, K_D
+
+
+def _zk(R0, R):
+    return so3.vee(so3.skew(R0.T @ R))
+
+
+class PDStabilizer(AbstractStaticController):
+    """PD stabilization of ``(R0, 0)``: ``u = -K_P vee(Skew(R0^T R)) - K_D Omega``
+    ``(linear:control:rigid)``.
+
+    **Arguments:** ``R0`` (rotation, shape ``(3, 3)``), ``K_P`` and ``K_D`` (scalars or
+    ``(3, 3)``) such that ``[[0, I], [-K_P, -K_D]]`` is Hurwitz ``(point:stab:Hurwitz)``.
+
+    **Raises:** :class:`~ambient.GainConditionError` listing the eigenvalues with
+    non-negative real part; :class:`~ambient.NotOnManifoldError` if ``R0`` is no rotation.
+    """
+
+    R0: jax.Array
+    K_P: jax.Array
+    K_D: jax.Array
+
+    def __init__(self, R0, K_P, K_D):
+        self.R0 = so3.check(R0, 1e-9, name="R0")
+        _check_pd(K_P, K_D)
+        self.K_P = jnp.asarray(gain_matrix("K_P", K_P))
+        self.K_D = jnp.asarray(gain_matrix("K_D", K_D))
+
+    def control(self, t, x):
+        R, Omega = unpack_state(x)
+        return -self.K_P @ _zk(self.R0, R) - self.K_D @ Omega
+
+    def reference(self, t):
+        return pack_state(self.R0, jnp.zeros(3)), jnp.zeros(3)
+
+
+class PIDStabilizer(AbstractController):
+    """PID stabilization of ``(R0, 0)`` ``(PID:rigid)``::
+
+        u = -K_P Z_k^vee - K_D Omega - K_I int_0^t Z_k^vee,   Z_k = Skew(R0^T R)
+
+    The integral is the controller state ``z`` (shape ``(3,)``, zero at the start).
+    The gains must make ``det(l^3 I + l^2 K_D + l K_P + K_I)`` Hurwitz ``(PID:poly)``,
+    tested through the 9x9 companion matrix :func:`pid_matrix`.
+    """
+
+    R0: jax.Array
+    K_P: jax.Array
+    K_I: jax.Array
+    K_D: jax.Array
+
+    def __init__(self, R0, K_P, K_I, K_D):
+        self.R0 = so3.check(R0, 1e-9, name="R0")
+        _check_pid(K_P, K_I, K_D)
+        self.K_P = jnp.asarray(gain_matrix("K_P", K_P))
+        self.K_I = jnp.asarray(gain_matrix("K_I", K_I))
+        self.K_D = jnp.asarray(gain_matrix("K_D", K_D))
+
+    def init_state(self):
+        return jnp.zeros(3)
+
+    def __call__(self, t, x, z):
+        R, Omega = unpack_state(x)
+        return -self.K_P @ _zk(self.R0, R) - self.K_D @ Omega - self.K_I @ z
+
+    def state_rate(self, t, x, z):
+        R, _ = unpack_state(x)
+        return _zk(self.R0, R)
+
+    def reference(self, t):
+        return pack_state(self.R0, jnp.zeros(3)), jnp.zeros(3)
+
+
+def _tracking_errors(reference: RigidBodyReference, t, x):
+    """``(Z_k^vee, dOmega, Omega0(t), u0(t))`` of ``(THE:tracking:control:rigid)``."""
+    R, Omega = unpack_state(x)
+    R0, Om0, u0 = reference.R(t), reference.Omega(t), reference.u(t)
+    return _zk(R0, R), Omega - Om0, Om0, u0
+
+
+def _as_reference(reference) -> RigidBodyReference:
+    if isinstance(reference, RigidBodyReference):
+        return reference
+    return constant_reference(reference)
+
+
+class TrackingCompensatedPD(AbstractStaticController):
+    """Tracking law of Theorem ``delta:1``, ``u = u0 + Delta u`` with ``(Delta:u:rigid)``::
+
+        Delta u = -K_P zk - K_D (zk x Omega0 + dOmega) - (zk x Omega0 + dOmega) x Omega0
+                  - zk x u0
+
+    ``K_P``, ``K_D`` must make ``[[0, I], [-K_P, -K_D]]`` Hurwitz. ``reference`` is a
+    :class:`RigidBodyReference` (a rotation matrix means a reference at rest).
+    """
+
+    ref: RigidBodyReference
+    K_P: jax.Array
+    K_D: jax.Array
+
+    def __init__(self, reference, K_P, K_D):
+        self.ref = _as_reference(reference)
+        _check_pd(K_P, K_D)
+        self.K_P = jnp.asarray(gain_matrix("K_P", K_P))
+        self.K_D = jnp.asarray(gain_matrix("K_D", K_D))
+
+    def control(self, t, x):
+        zk, dOm, Om0, u0 = _tracking_errors(self.ref, t, x)
+        dzk = jnp.cross(zk, Om0) + dOm  # d/dt Z_k^vee, (Zs:Zk:Om:tv:b)
+        du = -self.K_P @ zk - self.K_D @ dzk - jnp.cross(dzk, Om0) - jnp.cross(zk, u0)
+        return u0 + du
+
+    def reference(self, t):
+        return self.ref.state(t), self.ref.u(t)
+
+
+class TrackingCompensatedPID(AbstractController):
+    """Tracking law of Theorem ``delta:2``, ``u = u0 + Delta u`` with ``(Delta:u:rigid:PID)``:
+    :class:`TrackingCompensatedPD` plus ``-K_I int_0^t zk``. The integral is the controller
+    state (shape ``(3,)``). The gains must make ``(PID:poly)`` Hurwitz.
+    """
+
+    ref: RigidBodyReference
+    K_P: jax.Array
+    K_I: jax.Array
+    K_D: jax.Array
+
+    def __init__(self, reference, K_P, K_I, K_D):
+        self.ref = _as_reference(reference)
+        _check_pid(K_P, K_I, K_D)
+        self.K_P = jnp.asarray(gain_matrix("K_P", K_P))
+        self.K_I = jnp.asarray(gain_matrix("K_I", K_I))
+        self.K_D = jnp.asarray(gain_matrix("K_D", K_D))
+
+    def init_state(self):
+        return jnp.zeros(3)
+
+    def __call__(self, t, x, z):
+        zk, dOm, Om0, u0 = _tracking_errors(self.ref, t, x)
+        dzk = jnp.cross(zk, Om0) + dOm
+        du = (
+            -self.K_P @ zk
+            - self.K_D @ dzk
+            - self.K_I @ z
+            - jnp.cross(dzk, Om0)
+            - jnp.cross(zk, u0)
+        )
+        return u0 + du
+
+    def state_rate(self, t, x, z):
+        zk, _, _, _ = _tracking_errors(self.ref, t, x)
+        return zk
+
+    def reference(self, t):
+        return self.ref.state(t), self.ref.u(t)
+
+
+class TrackingPD(AbstractStaticController):
+    """Tracking law of Theorem ``delta:3``, ``u = u0 - k_P zk - K_D dOmega`` ``(delta:u:kpd)``.
+
+    Needs a scalar ``k_P > 0`` and a symmetric positive-definite ``K_D``.
+    """
+
+    ref: RigidBodyReference
+    k_P: float
+    K_D: jax.Array
+
+    def __init__(self, reference, k_P, K_D):
+        self.ref = _as_reference(reference)
+        self.k_P, K_D = _check_kp_kd(k_P, K_D)
+        self.K_D = jnp.asarray(K_D)
+
+    def control(self, t, x):
+        zk, dOm, _, u0 = _tracking_errors(self.ref, t, x)
+        return u0 - self.k_P * zk - self.K_D @ dOm
+
+    def reference(self, t):
+        return self.ref.state(t), self.ref.u(t)
+
+
+class TrackingPDCrossTerm(AbstractStaticController):
+    """Tracking law of Theorem ``delta:4`` ``(delta:u:kpd:Omega0)``::
+
+        u = u0 - k_P zk - K_D dOmega - eps (zk x Omega0)
+
+    Needs ``k_P > 0``, ``K_D`` symmetric positive definite and
+    ``0 < eps < min{sqrt(k_P), 4 k_P l_min(K_D) / (4 k_P + l_max(K_D)^2)}``
+    (:func:`tracking_epsilon_bound`). The paper's simulation uses ``k_P = 4``, ``K_D = 2I``,
+    ``eps = 1`` (bound 1.6).
+    """
+
+    ref: RigidBodyReference
+    k_P: float
+    K_D: jax.Array
+    eps: float
+
+    def __init__(self, reference, k_P, K_D, eps):
+        self.ref = _as_reference(reference)
+        self.k_P, K_D = _check_kp_kd(k_P, K_D)
+        eps = float(eps)
+        bound = tracking_epsilon_bound(self.k_P, K_D)
+        if not (0 < eps < bound):
+            raise GainConditionError(
+                f"eps must satisfy 0 < eps < {bound:.6g} (Theorem delta:4 with k_P = "
+                f"{self.k_P:.6g}, eigenvalues of K_D {format_values(np.linalg.eigvalsh(K_D))}), "
+                f"got eps = {eps!r}."
+            )
+        self.K_D = jnp.asarray(K_D)
+        self.eps = eps
+
+    def control(self, t, x):
+        zk, dOm, Om0, u0 = _tracking_errors(self.ref, t, x)
+        return u0 - self.k_P * zk - self.K_D @ dOm - self.eps * jnp.cross(zk, Om0)
+
+    def reference(self, t):
+        return self.ref.state(t), self.ref.u(t)
+
+
+class TorqueFree(AbstractStaticController):
+    """Zero torque, expressed as the input ``u = I^-1 (I Omega x Omega)`` of ``(rigid:eq)``.
+
+    ``reference`` is only used for the error metrics (default: the identity at rest).
+    """
+
+    inertia: jax.Array
+    R_ref: jax.Array
+
+    def __init__(self, inertia=None, R_ref=None):
+        self.inertia = jnp.asarray(
+            np.eye(3) if inertia is None else gain_matrix("inertia", inertia)
+        )
+        self.R_ref = so3.check(jnp.eye(3) if R_ref is None else R_ref, 1e-9, name="R_ref")
+
+    def control(self, t, x):
+        _, Omega = unpack_state(x)
+        return jnp.linalg.solve(self.inertia, jnp.cross(self.inertia @ Omega, Omega))
+
+    def reference(self, t):
+        return pack_state(self.R_ref, jnp.zeros(3)), jnp.zeros(3)
