@@ -180,10 +180,28 @@ def project(a) -> jax.Array:
     **Arguments:** ``a``, shape ``(3, 3)``. **Returns:** a rotation, shape ``(3, 3)``.
     """
     a = _mat3("a", a)
+    return _project(a)
+
+
+@jax.custom_jvp
+def _project(a):
     u, _, vt = jnp.linalg.svd(a)
     d = jnp.sign(jnp.linalg.det(u @ vt))
     d = jnp.where(d == 0, 1.0, d)
     return u @ jnp.diag(jnp.array([1.0, 1.0, d], dtype=a.dtype)) @ vt
+
+
+@_project.defjvp
+def _project_jvp(primals, tangents):
+    # Differentiating through the SVD gives NaN wherever singular values repeat, i.e. at
+    # every rotation. Instead: a = q p with p = q^T a symmetric, so dq = q hat(w) where
+    # skew(q^T da) = (hat(w) p + p hat(w)) / 2 = hat((tr(p) I - p) w) / 2.
+    (a,), (da,) = primals, tangents
+    q = _project(a)
+    p = sym(q.T @ a)
+    m = jnp.trace(p) * jnp.eye(3, dtype=a.dtype) - p
+    w = jnp.linalg.solve(m, 2.0 * vee(q.T @ da))
+    return q, q @ hat(w)
 
 
 def from_quaternion_wxyz(q) -> jax.Array:
