@@ -20,7 +20,8 @@ def is_concrete(x) -> bool:
 
 
 def shape_str(shape: Sequence[int]) -> str:
-    return "(" + ", ".join(str(int(s)) for s in shape) + ")"
+    # Python's tuple notation, so a 1-d shape reads "(3,)" as NumPy prints it.
+    return str(tuple(int(s) for s in shape))
 
 
 def check_shape(name: str, x, shape: Sequence[int], *, hint: str = "") -> jax.Array:
