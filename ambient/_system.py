@@ -15,8 +15,8 @@ import jax
 class AbstractSystem(eqx.Module):
     """A control system on R^``state_dim`` with inputs in R^``input_dim``."""
 
-    state_dim: eqx.AbstractVar[int]
-    input_dim: eqx.AbstractVar[int]
+    state_dim: eqx.AbstractClassVar[int]
+    input_dim: eqx.AbstractClassVar[int]
 
     @abc.abstractmethod
     def vector_field(self, x: jax.Array, u: jax.Array) -> jax.Array:
