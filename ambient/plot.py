@@ -41,7 +41,8 @@ def plot_trajectory(
     for ax, name in zip(axes, names, strict=True):
         y = np.asarray(traj.metrics[name])
         if log:
-            ax.semilogy(traj.ts, np.maximum(y, np.finfo(float).tiny))
+            # Exact zeros (e.g. an initial error of 0) have no place on a log axis.
+            ax.semilogy(traj.ts, np.where(y > 0, y, np.nan))
         else:
             ax.plot(traj.ts, y)
         ax.set_ylabel(_LABELS.get(name, name))
@@ -49,6 +50,26 @@ def plot_trajectory(
     axes[-1].set_xlabel("time $t$")
     if title:
         fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
+def plot_drift_comparison(runs, *, dt: float | None = None):
+    """Drift ``||R^T R - I||`` against time for several constraint gains.
+
+    **Arguments:** ``runs``, a mapping from ``k_e`` to a :class:`~ambient.Trajectory` with a
+    ``"drift"`` metric; ``dt``, the fixed step, for the title. **Returns:** the ``Figure``.
+    """
+    fig, ax = plt.subplots(figsize=(6.4, 3.6))
+    for k_e, traj in sorted(runs.items(), reverse=True):
+        d = np.maximum(np.asarray(traj.metrics["drift"]), np.finfo(float).tiny)
+        ax.semilogy(traj.ts, d, label=f"$k_e = {k_e:g}$")
+    ax.set_xlabel("time $t$")
+    ax.set_ylabel(r"$\|R^T R - I\|$")
+    step = f", RK4 with $dt = {dt:g}$" if dt is not None else ""
+    ax.set_title(f"Drift off SO(3): torque-free body{step}")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
     fig.tight_layout()
     return fig
 

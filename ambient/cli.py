@@ -1,0 +1,64 @@
+"""The ``ambient`` command line: a thin layer over the public API.
+
+Bad arguments and failed runs end with a one-line message and a non-zero exit, never a
+traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from ._errors import AmbientError
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, no usage dump
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def _reproduce(args) -> int:
+    from ._reproduce import reproduce
+
+    which = ["stabilization", "tracking"] if args.experiment == "all" else [args.experiment]
+    for name in which:
+        for path in reproduce(name, args.out):
+            print(f"wrote {path}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="ambient", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    rep = sub.add_parser(
+        "reproduce",
+        help="regenerate the paper's figures (and the drift comparison)",
+        description="Regenerate Fig. 1 (stabilization) and Fig. 2 (tracking) of Chang (CDC "
+        "2017) as PNG and CSV files; 'drift' compares k_e = 1 with k_e = 0.",
+    )
+    rep.add_argument(
+        "experiment",
+        nargs="?",
+        default="all",
+        choices=["all", "stabilization", "tracking", "drift"],
+        help="which figure (default: all = stabilization and tracking)",
+    )
+    rep.add_argument("--out", default="figures", help="output folder (default: figures)")
+    rep.set_defaults(handler=_reproduce)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.handler(args)
+    except (AmbientError, ValueError, OSError) as e:
+        print(f"ambient: error: {e}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("ambient: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
