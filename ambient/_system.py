@@ -15,8 +15,9 @@ import jax
 class AbstractSystem(eqx.Module):
     """A control system on R^``state_dim`` with inputs in R^``input_dim``."""
 
-    state_dim: eqx.AbstractClassVar[int]
-    input_dim: eqx.AbstractClassVar[int]
+    # Concrete systems set these as static fields (RigidBody: 12 and 3).
+    state_dim: eqx.AbstractVar[int]
+    input_dim: eqx.AbstractVar[int]
 
     @abc.abstractmethod
     def vector_field(self, x: jax.Array, u: jax.Array) -> jax.Array:

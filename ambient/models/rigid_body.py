@@ -9,8 +9,7 @@ A state is a flat array ``x`` of shape ``(12,)``: ``x[:9]`` is ``R`` in row-majo
 
 from __future__ import annotations
 
-from typing import ClassVar
-
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -62,8 +61,8 @@ class RigidBody(AbstractSystem):
 
     inertia: jax.Array
     k_e: float
-    state_dim: ClassVar[int] = 12
-    input_dim: ClassVar[int] = 3
+    state_dim: int = eqx.field(static=True)
+    input_dim: int = eqx.field(static=True)
 
     def __init__(self, inertia=None, k_e: float = 1.0):
         inertia = np.eye(3) if inertia is None else inertia
@@ -74,6 +73,7 @@ class RigidBody(AbstractSystem):
             raise ValueError(f"k_e must be a finite number >= 0, got {k_e!r}.")
         self.inertia = jnp.asarray(inertia)
         self.k_e = k_e
+        self.state_dim, self.input_dim = 12, 3
 
     # -- the constraint  f(R, Omega) = R^T R - I  and  V = k_e/4 ||f||^2 ------------------
     def constraint(self, x) -> jax.Array:
