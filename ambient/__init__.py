@@ -5,8 +5,10 @@ float64 is enabled on import.
 """
 
 from . import _config  # noqa: F401  (enables float64 before anything else runs)
+from ._batch import BatchResult as BatchResult
 from ._controller import AbstractController as AbstractController
 from ._controller import AbstractStaticController as AbstractStaticController
+from ._constrained import ConstrainedSystem as ConstrainedSystem
 from ._errors import AmbientError as AmbientError
 from ._errors import GainConditionError as GainConditionError
 from ._errors import NonFiniteError as NonFiniteError
@@ -16,9 +18,21 @@ from ._errors import NotStabilizableError as NotStabilizableError
 from ._errors import ReferenceTrajectoryError as ReferenceTrajectoryError
 from ._errors import ShapeError as ShapeError
 from ._errors import SimulationError as SimulationError
+from ._errors import SweepMismatchError as SweepMismatchError
+from ._design.feedback import StateFeedback as StateFeedback
+from ._design.feedback import TimeVaryingStateFeedback as TimeVaryingStateFeedback
+from ._design.lqr import lqr as lqr
+from ._design.place import place as place
+from ._linear import KalmanDecomposition as KalmanDecomposition
+from ._linear import LinearSystem as LinearSystem
+from ._linearize import TrajectoryLinearization as TrajectoryLinearization
+from ._linearize import linearize as linearize
+from ._linearize import linearize_along as linearize_along
 from ._simulate import simulate as simulate
 from ._simulate import solve_closed_loop as solve_closed_loop
 from ._solvers import RK4 as RK4
+from ._sweep import load_batch as load_batch
+from ._sweep import simulate_batch as simulate_batch
 from ._system import AbstractSystem as AbstractSystem
 from ._trajectory import Trajectory as Trajectory
 from .manifolds import so3 as so3

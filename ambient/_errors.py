@@ -39,3 +39,7 @@ class ReferenceTrajectoryError(AmbientError, ValueError):
 
 class SimulationError(AmbientError, RuntimeError):
     """A simulation failed: the solver gave up or the state became non-finite."""
+
+
+class SweepMismatchError(AmbientError, ValueError):
+    """A sweep directory holds the results of a sweep with different parameters."""
