@@ -1,0 +1,141 @@
+"""Sweep orchestration: chunk files, interrupted runs that resume, manifests, Dask."""
+
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import ambient
+from ambient import so3
+
+TS = np.linspace(0.0, 2.0, 21)
+N, CHUNK = 10, 4  # three chunks, the last padded from 2 rows to 4
+
+
+def _problem():
+    system = ambient.RigidBody(k_e=1.0)
+    controller = ambient.PDStabilizer(jnp.diag(jnp.array([-1.0, -1.0, 1.0])), 4.0, 2.0)
+    keys = jax.random.split(jax.random.PRNGKey(7), N)
+    Rs = np.asarray(jax.vmap(so3.random)(keys)).reshape(N, 9)
+    return system, controller, np.concatenate([Rs, np.zeros((N, 3))], axis=1)
+
+
+def _run(x0s=None, **kwargs):
+    system, controller, default_x0s = _problem()
+    x0s = default_x0s if x0s is None else x0s
+    kwargs = dict(solver=ambient.RK4(), dt=0.02, chunk_size=CHUNK, threshold=0.3) | kwargs
+    kwargs.setdefault("progress", False)
+    return ambient.simulate_batch(system, controller, x0s, TS, **kwargs)
+
+
+@pytest.fixture(scope="module")
+def reference():
+    """The uninterrupted, in-memory sweep."""
+    return _run()
+
+
+def _assert_same(a, b):
+    np.testing.assert_array_equal(a.x0, b.x0)
+    np.testing.assert_array_equal(a.x_final, b.x_final)
+    np.testing.assert_array_equal(a.status, b.status)
+    np.testing.assert_array_equal(a.t_converged, b.t_converged)
+    np.testing.assert_array_equal(a.final_error, b.final_error)
+    for k in a.final_metrics:
+        np.testing.assert_array_equal(a.final_metrics[k], b.final_metrics[k])
+
+
+class _Interrupt(Exception):
+    pass
+
+
+def test_interrupted_sweep_resumes_without_recomputing(tmp_path, reference):
+    out = tmp_path / "sweep"
+
+    def stop_after_two(i, n_chunks):
+        assert n_chunks == 3
+        if i == 1:
+            raise _Interrupt
+
+    with pytest.raises(_Interrupt):
+        _run(directory=out, on_chunk=stop_after_two)
+    names = sorted(p.name for p in out.iterdir())
+    assert names == ["chunk_000000.npz", "chunk_000001.npz", "manifest.json"]
+    mtimes = {p.name: p.stat().st_mtime_ns for p in out.glob("chunk_*.npz")}
+
+    computed = []
+    resumed = _run(directory=out, on_chunk=lambda i, n: computed.append(i))
+    assert computed == [2]  # only the missing chunk ran
+    for name, t in mtimes.items():
+        assert (out / name).stat().st_mtime_ns == t
+    _assert_same(resumed, reference)
+    _assert_same(ambient.load_batch(out), reference)
+
+    # A finished sweep reruns without computing anything.
+    computed.clear()
+    _assert_same(_run(directory=out, on_chunk=lambda i, n: computed.append(i)), reference)
+    assert computed == []
+    assert not list(out.glob(".*"))  # no temporary files left behind
+
+
+def test_chunk_files_hold_the_rows_of_their_chunk(tmp_path, reference):
+    _run(directory=tmp_path)
+    with np.load(tmp_path / "chunk_000002.npz") as data:
+        assert data["x0"].shape == (N - 2 * CHUNK, 12)  # the padding is not stored
+        np.testing.assert_array_equal(data["x_final"], reference.x_final[2 * CHUNK :])
+        np.testing.assert_array_equal(data["status"], reference.status[2 * CHUNK :])
+    manifest = json.loads((tmp_path / "manifest.json").read_text())
+    assert manifest["params"]["n_trajectories"] == N
+    assert manifest["params"]["chunk_size"] == CHUNK
+    assert manifest["params"]["ts"] == TS.tolist()
+
+
+def test_resume_refuses_a_directory_of_another_sweep(tmp_path):
+    _run(directory=tmp_path, metadata={"seed": 7})
+    with pytest.raises(ambient.SweepMismatchError, match=r"different sweep \(threshold: 0.3"):
+        _run(directory=tmp_path, threshold=0.1, metadata={"seed": 7})
+    with pytest.raises(ambient.SweepMismatchError, match="metadata"):
+        _run(directory=tmp_path, metadata={"seed": 8})
+    _, _, x0s = _problem()
+    with pytest.raises(ambient.SweepMismatchError, match="fingerprint"):
+        _run(x0s=x0s[::-1].copy(), directory=tmp_path, metadata={"seed": 7})
+
+
+def test_unfinished_sweep_does_not_load(tmp_path):
+    def stop(i, n):
+        raise _Interrupt
+
+    with pytest.raises(_Interrupt):
+        _run(directory=tmp_path, on_chunk=stop)
+    with pytest.raises(FileNotFoundError, match="unfinished: 2 of 3 chunks missing"):
+        ambient.load_batch(tmp_path)
+    with pytest.raises(FileNotFoundError, match="No sweep manifest"):
+        ambient.load_batch(tmp_path / "nowhere")
+
+
+def test_progress_bar_counts_chunks(capsys):
+    _run(progress=True)
+    err = capsys.readouterr().err
+    assert "3/3" in err and "chunk" in err
+
+
+def test_dask_cluster_gives_the_same_numbers(tmp_path, reference):
+    distributed = pytest.importorskip("dask.distributed")
+    with (
+        distributed.LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None
+        ) as cluster,
+        distributed.Client(cluster) as client,
+    ):
+        _assert_same(_run(client=client), reference)
+        # By address, with files: the driver writes each chunk as its task completes.
+        done = []
+        result = _run(
+            client=cluster.scheduler_address,
+            directory=tmp_path,
+            on_chunk=lambda i, n: done.append(i),
+        )
+        assert sorted(done) == [0, 1, 2]
+        _assert_same(result, reference)
+    _assert_same(ambient.load_batch(tmp_path), reference)
