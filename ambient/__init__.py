@@ -28,6 +28,12 @@ from ._linear import LinearSystem as LinearSystem
 from ._linearize import TrajectoryLinearization as TrajectoryLinearization
 from ._linearize import linearize as linearize
 from ._linearize import linearize_along as linearize_along
+from ._sampling import sample_ball as sample_ball
+from ._sampling import sample_inertia as sample_inertia
+from ._sampling import sample_inertia_near as sample_inertia_near
+from ._sampling import sample_principal_moments as sample_principal_moments
+from ._sampling import sample_rigid_body_states as sample_rigid_body_states
+from ._sampling import sample_rotations as sample_rotations
 from ._simulate import simulate as simulate
 from ._simulate import solve_closed_loop as solve_closed_loop
 from ._solvers import RK4 as RK4
