@@ -28,6 +28,9 @@ from ._linear import LinearSystem as LinearSystem
 from ._linearize import TrajectoryLinearization as TrajectoryLinearization
 from ._linearize import linearize as linearize
 from ._linearize import linearize_along as linearize_along
+from ._report import VerificationReport as VerificationReport
+from ._report import binomial_interval as binomial_interval
+from ._report import verification_report as verification_report
 from ._sampling import sample_ball as sample_ball
 from ._sampling import sample_inertia as sample_inertia
 from ._sampling import sample_inertia_near as sample_inertia_near

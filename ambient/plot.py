@@ -74,6 +74,82 @@ def plot_drift_comparison(runs, *, dt: float | None = None):
     return fig
 
 
+def plot_final_error(result, *, ax=None):
+    """Final error against initial angle, one point per trajectory of a
+    :class:`~ambient.BatchResult`, coloured by status, with the convergence threshold.
+
+    Diverged trajectories, whose final error is not finite, are drawn as crosses on the top
+    edge. For systems without an initial angle the x axis is the initial error instead.
+    **Returns:** the ``Figure``.
+    """
+    if ax is None:
+        _, ax = plt.subplots(figsize=(6.4, 3.6))
+    angle = np.asarray(result.initial_angle)
+    if np.all(np.isnan(angle)):
+        x = np.max([result.initial_metrics[k] for k in result.converge_on], axis=0)
+        ax.set_xlabel("initial error")
+    else:
+        x = angle
+        ax.set_xlabel("initial angle to the reference (rad)")
+    err = np.asarray(result.final_error, dtype=float)
+    finite = np.isfinite(err) & ~result.diverged
+    top = max(float(np.max(err[finite])) if finite.any() else 1.0, result.threshold) * 10
+    for mask, label, style in (
+        (result.converged, "converged", dict(marker=".", color="tab:green")),
+        (result.not_converged, "not converged", dict(marker=".", color="tab:orange")),
+    ):
+        if mask.any():
+            ax.semilogy(
+                x[mask], np.maximum(err[mask], np.finfo(float).tiny), ls="", label=label, **style
+            )
+    if result.diverged.any():
+        ax.semilogy(
+            x[result.diverged],
+            np.full(int(result.diverged.sum()), top),
+            ls="",
+            marker="x",
+            color="tab:red",
+            label="diverged",
+        )
+    ax.axhline(result.threshold, color="k", lw=0.8, ls="--", label="threshold")
+    ax.set_ylabel("final error")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize="small")
+    return ax.figure
+
+
+def plot_convergence_times(result, *, bins: int = 30, ax=None):
+    """Histogram of the convergence times of the converged trajectories of a
+    :class:`~ambient.BatchResult`. **Returns:** the ``Figure``."""
+    if ax is None:
+        _, ax = plt.subplots(figsize=(6.4, 3.6))
+    t = np.asarray(result.t_converged)[result.converged]
+    ts = np.asarray(result.ts)
+    ax.hist(t, bins=bins, range=(float(ts[0]), float(ts[-1])), color="tab:blue")
+    ax.set_xlabel("convergence time $t$")
+    ax.set_ylabel("trajectories")
+    ax.grid(True, alpha=0.3)
+    return ax.figure
+
+
+def plot_verification(report, *, bins: int = 30, title: str | None = None):
+    """The two plots of a :class:`~ambient.VerificationReport` side by side: final error
+    against initial angle, and the convergence-time histogram. **Returns:** the ``Figure``."""
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 3.8))
+    plot_final_error(report.result, ax=ax1)
+    plot_convergence_times(report.result, bins=bins, ax=ax2)
+    lo, hi = report.interval
+    ax2.set_title(
+        f"{report.n_converged}/{report.n} converged, {100 * report.confidence:g}% CI "
+        f"[{lo:.3f}, {hi:.3f}]",
+        fontsize="medium",
+    )
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
 def save(fig, path) -> None:
     """Save and close a figure."""
     fig.savefig(path, dpi=150)

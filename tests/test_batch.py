@@ -4,6 +4,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from scipy import stats
 
 import ambient
 from ambient import so3
@@ -189,3 +190,92 @@ def test_bad_inputs_get_clear_errors():
         ambient.simulate_batch(system, controller, x0s, TS[::-1], **_kwargs())
     with pytest.raises(ValueError, match="dt must be a positive number"):
         ambient.simulate_batch(system, controller, x0s, TS, solver=ambient.RK4(), dt=-0.1)
+
+
+# -- verification report (synthetic results: no simulation needed) -------------------------
+
+
+def _synthetic_result():
+    rng = np.random.default_rng(0)
+    n = 40
+    status = np.array([0] * 30 + [1] * 7 + [2] * 3, dtype=np.int8)
+    final_error = rng.uniform(0, 0.1, n)
+    final_error[30:37] = rng.uniform(0.2, 0.9, 7)
+    final_error[31] = 5.0  # the worst that did not diverge
+    final_error[37:] = np.nan
+    t_conv = np.full(n, np.nan)
+    t_conv[:30] = rng.uniform(0.5, 2.5, 30)
+    t_conv[12] = 2.9  # the slowest
+    metrics = {"err_R": final_error.copy(), "err_Omega": final_error.copy()}
+    return ambient.BatchResult(
+        ts=np.linspace(0, 3, 31),
+        x0=np.zeros((n, 12)),
+        x_final=np.zeros((n, 12)),
+        status=status,
+        t_converged=t_conv,
+        t_diverged=np.where(status == 2, 1.0, np.nan),
+        final_error=final_error,
+        initial_angle=rng.uniform(0, np.pi, n),
+        initial_metrics=metrics,
+        final_metrics=metrics,
+        history=None,
+        threshold=0.1,
+        converge_on=("err_R", "err_Omega"),
+    )
+
+
+def test_report_counts_worst_and_slowest():
+    report = _synthetic_result().report()
+    assert (report.n, report.n_converged, report.n_not_converged, report.n_diverged) == (
+        40,
+        30,
+        7,
+        3,
+    )
+    assert report.fraction_converged == 0.75
+    assert (report.worst_index, report.worst_final_error) == (31, 5.0)
+    assert (report.slowest_index, report.slowest_convergence_time) == (12, 2.9)
+    ci = stats.binomtest(30, 40).proportion_ci(confidence_level=0.95, method="wilson")
+    assert report.interval == pytest.approx((ci.low, ci.high), abs=1e-12)
+    d = report.to_dict()
+    assert d["n_converged"] == 30 and d["interval"] == list(report.interval)
+    assert "30" in report.summary() and "trajectory 31" in report.summary()
+
+
+@pytest.mark.parametrize("method", ["wilson", "clopper-pearson"])
+@pytest.mark.parametrize("k, n", [(0, 10), (3, 10), (10, 10), (97, 100), (1, 1000), (517, 1000)])
+@pytest.mark.parametrize("confidence", [0.9, 0.99])
+def test_binomial_interval_matches_scipy(method, k, n, confidence):
+    scipy_method = "exact" if method == "clopper-pearson" else "wilson"
+    ci = stats.binomtest(k, n).proportion_ci(confidence_level=confidence, method=scipy_method)
+    got = ambient.binomial_interval(k, n, confidence, method)
+    assert got == pytest.approx((ci.low, ci.high), abs=1e-10)
+
+
+def test_binomial_interval_rejects_bad_arguments():
+    with pytest.raises(ValueError, match=r"k must be an integer in \[0, n\] = \[0, 5\], got 6"):
+        ambient.binomial_interval(6, 5)
+    with pytest.raises(ValueError, match="n must be a positive integer, got 0"):
+        ambient.binomial_interval(0, 0)
+    with pytest.raises(ValueError, match="confidence must lie strictly between 0 and 1"):
+        ambient.binomial_interval(1, 5, 1.0)
+    with pytest.raises(ValueError, match="method must be one of"):
+        ambient.binomial_interval(1, 5, method="agresti")
+
+
+def test_report_plot_shows_every_trajectory():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    report = _synthetic_result().report(method="clopper-pearson")
+    fig = report.plot(bins=10)
+    scatter, hist = fig.axes
+    points = {line.get_label(): len(line.get_xdata()) for line in scatter.get_lines()}
+    assert points["converged"] == 30 and points["not converged"] == 7
+    assert points["diverged"] == 3
+    assert sum(p.get_height() for p in hist.patches) == 30
+    ci = stats.binomtest(30, 40).proportion_ci(method="exact")
+    assert f"[{ci.low:.3f}, {ci.high:.3f}]" in hist.get_title()
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)

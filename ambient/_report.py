@@ -1,0 +1,158 @@
+"""Verification report of a Monte-Carlo sweep: the converged fraction with a confidence
+interval, the worst final error and the slowest convergence. Plots live in :mod:`ambient.plot`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+from scipy import stats
+
+from ._batch import BatchResult
+
+_METHODS = ("wilson", "clopper-pearson")
+
+
+def binomial_interval(
+    k: int, n: int, confidence: float = 0.95, method: str = "wilson"
+) -> tuple[float, float]:
+    """A two-sided confidence interval for a binomial proportion ``p`` from ``k`` successes
+    in ``n`` trials.
+
+    ``method="wilson"`` is the Wilson score interval (no continuity correction);
+    ``"clopper-pearson"`` is the exact interval from Beta quantiles, which never undercovers.
+
+    **Returns:** ``(low, high)`` in ``[0, 1]``.
+    """
+    if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
+        raise ValueError(f"n must be a positive integer, got {n!r}.")
+    if isinstance(k, bool) or not isinstance(k, int | np.integer) or not 0 <= k <= n:
+        raise ValueError(f"k must be an integer in [0, n] = [0, {n}], got {k!r}.")
+    if not (0.0 < confidence < 1.0):
+        raise ValueError(f"confidence must lie strictly between 0 and 1, got {confidence!r}.")
+    if method not in _METHODS:
+        raise ValueError(f"method must be one of {list(_METHODS)}, got {method!r}.")
+    alpha = 1.0 - confidence
+    if method == "wilson":
+        z = float(stats.norm.ppf(1.0 - alpha / 2))
+        p = k / n
+        denom = 1.0 + z * z / n
+        center = (p + z * z / (2 * n)) / denom
+        half = z / denom * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
+        return max(0.0, center - half), min(1.0, center + half)
+    low = 0.0 if k == 0 else float(stats.beta.ppf(alpha / 2, k, n - k + 1))
+    high = 1.0 if k == n else float(stats.beta.ppf(1 - alpha / 2, k + 1, n - k))
+    return low, high
+
+
+@dataclasses.dataclass(frozen=True)
+class VerificationReport:
+    """Summary of a :class:`~ambient.BatchResult`.
+
+    **Attributes:**
+
+    - ``n``; ``n_converged``, ``n_not_converged``, ``n_diverged`` (they sum to ``n``).
+    - ``fraction_converged`` and its ``interval`` ``(low, high)`` at level ``confidence``
+      by ``method`` (see :func:`binomial_interval`).
+    - ``worst_final_error`` over the trajectories that did not diverge, at index
+      ``worst_index`` (``nan`` and ``-1`` if all diverged).
+    - ``slowest_convergence_time`` over the converged trajectories, at index
+      ``slowest_index`` (``nan`` and ``-1`` if none converged).
+    - ``threshold``: the convergence threshold of the sweep; ``result``: the sweep itself.
+    """
+
+    n: int
+    n_converged: int
+    n_not_converged: int
+    n_diverged: int
+    fraction_converged: float
+    interval: tuple[float, float]
+    confidence: float
+    method: str
+    worst_final_error: float
+    worst_index: int
+    slowest_convergence_time: float
+    slowest_index: int
+    threshold: float
+    result: BatchResult = dataclasses.field(repr=False, compare=False)
+
+    def to_dict(self) -> dict:
+        """The numbers of the report, JSON-serializable (``nan`` becomes ``None``)."""
+
+        def clean(v):
+            return None if isinstance(v, float) and not np.isfinite(v) else v
+
+        out = {
+            f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "result"
+        }
+        out["interval"] = list(self.interval)
+        return {k: clean(v) for k, v in out.items()}
+
+    def summary(self) -> str:
+        """A few lines of text for a terminal."""
+        lo, hi = self.interval
+        level = f"{100 * self.confidence:g}%"
+        lines = [
+            f"trajectories:  {self.n}  (converged {self.n_converged}, not converged "
+            f"{self.n_not_converged}, diverged {self.n_diverged})",
+            f"converged:     {self.fraction_converged:.4f}  ({level} {self.method} interval "
+            f"[{lo:.4f}, {hi:.4f}]; error <= {self.threshold:g})",
+        ]
+        if self.worst_index >= 0:
+            lines.append(
+                f"worst final error:  {self.worst_final_error:.3g}  (trajectory "
+                f"{self.worst_index})"
+            )
+        if self.slowest_index >= 0:
+            lines.append(
+                f"slowest convergence: t = {self.slowest_convergence_time:g}  (trajectory "
+                f"{self.slowest_index})"
+            )
+        return "\n".join(lines)
+
+    def plot(self, **kwargs):
+        """Final error against initial angle, and the convergence-time histogram; see
+        :func:`ambient.plot.plot_verification`."""
+        from . import plot
+
+        return plot.plot_verification(self, **kwargs)
+
+
+def verification_report(
+    result: BatchResult, *, confidence: float = 0.95, method: str = "wilson"
+) -> VerificationReport:
+    """Summarize a sweep: the converged fraction with a ``confidence`` interval (``method``
+    ``"wilson"`` or ``"clopper-pearson"``), the worst final error and the slowest
+    convergence time."""
+    n = len(result)
+    k = int(result.converged.sum())
+    interval = binomial_interval(k, n, confidence, method)
+    alive = np.flatnonzero(~result.diverged)
+    if alive.size:
+        worst = int(alive[np.argmax(result.final_error[alive])])
+        worst_error = float(result.final_error[worst])
+    else:
+        worst, worst_error = -1, float("nan")
+    conv = np.flatnonzero(result.converged)
+    if conv.size:
+        slowest = int(conv[np.argmax(result.t_converged[conv])])
+        slowest_time = float(result.t_converged[slowest])
+    else:
+        slowest, slowest_time = -1, float("nan")
+    return VerificationReport(
+        n=n,
+        n_converged=k,
+        n_not_converged=int(result.not_converged.sum()),
+        n_diverged=int(result.diverged.sum()),
+        fraction_converged=k / n,
+        interval=interval,
+        confidence=float(confidence),
+        method=method,
+        worst_final_error=worst_error,
+        worst_index=worst,
+        slowest_convergence_time=slowest_time,
+        slowest_index=slowest,
+        threshold=result.threshold,
+        result=result,
+    )
