@@ -51,7 +51,8 @@ class RigidBodyReference(eqx.Module):
                 so3.orthogonality_error(R),
             )
 
-        kin, dyn, orth = jax.vmap(one)(ts)
+        # One compiled program: op-by-op dispatch of this vmap is several times slower.
+        kin, dyn, orth = jax.jit(jax.vmap(one))(ts)
         return {
             "kinematics": np.asarray(kin),
             "dynamics": np.asarray(dyn),
