@@ -1,0 +1,68 @@
+"""Shared test set-up: float64 (via ``import ambient``), hypothesis profiles, strategies.
+
+Strategies build their values with NumPy and SciPy only, never with the code under test,
+so they can serve as independent references.
+"""
+
+from __future__ import annotations
+
+import os
+
+import hypothesis.strategies as st
+import numpy as np
+from hypothesis import HealthCheck, settings
+from scipy.spatial.transform import Rotation
+
+import ambient  # noqa: F401  (enables float64 before any test builds an array)
+
+# JIT compilation makes first examples slow, so no per-example deadline. "ci" is the
+# default; "thorough" is for local runs: HYPOTHESIS_PROFILE=thorough pytest tests.
+settings.register_profile(
+    "ci",
+    max_examples=50,
+    deadline=None,
+    derandomize=True,
+    suppress_health_check=[HealthCheck.too_slow],
+)
+settings.register_profile("thorough", max_examples=1000, deadline=None)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
+
+_finite = {"allow_nan": False, "allow_infinity": False}
+
+
+def vectors(bound: float = 10.0) -> st.SearchStrategy[np.ndarray]:
+    """Vectors of shape ``(3,)`` with entries in ``[-bound, bound]``."""
+    return st.lists(st.floats(-bound, bound, **_finite), min_size=3, max_size=3).map(
+        lambda v: np.array(v, dtype=np.float64)
+    )
+
+
+def matrices(bound: float = 5.0) -> st.SearchStrategy[np.ndarray]:
+    """Arbitrary ``(3, 3)`` matrices with entries in ``[-bound, bound]``."""
+    return st.lists(st.floats(-bound, bound, **_finite), min_size=9, max_size=9).map(
+        lambda v: np.array(v, dtype=np.float64).reshape(3, 3)
+    )
+
+
+def rotations() -> st.SearchStrategy[np.ndarray]:
+    """Rotation matrices drawn uniformly by SciPy from a hypothesis-chosen seed."""
+    return st.integers(0, 2**32 - 1).map(
+        lambda s: Rotation.random(rng=np.random.default_rng(s)).as_matrix()
+    )
+
+
+def unit_vectors() -> st.SearchStrategy[np.ndarray]:
+    """Unit vectors of shape ``(3,)`` (uniform on the sphere, from a seed)."""
+
+    def draw(seed: int) -> np.ndarray:
+        v = np.random.default_rng(seed).normal(size=3)
+        return v / np.linalg.norm(v)
+
+    return st.integers(0, 2**32 - 1).map(draw)
+
+
+def rotation_vectors(min_angle: float = 0.0, max_angle: float = np.pi - 1e-6):
+    """Rotation vectors ``angle * axis`` with ``angle`` in ``[min_angle, max_angle]``."""
+    return st.tuples(unit_vectors(), st.floats(min_angle, max_angle, **_finite)).map(
+        lambda p: p[0] * p[1]
+    )
