@@ -6,9 +6,13 @@ float64 is enabled on import.
 
 from . import _config  # noqa: F401  (enables float64 before anything else runs)
 from ._batch import BatchResult as BatchResult
+from ._constrained import ConstrainedSystem as ConstrainedSystem
 from ._controller import AbstractController as AbstractController
 from ._controller import AbstractStaticController as AbstractStaticController
-from ._constrained import ConstrainedSystem as ConstrainedSystem
+from ._design.feedback import StateFeedback as StateFeedback
+from ._design.feedback import TimeVaryingStateFeedback as TimeVaryingStateFeedback
+from ._design.lqr import lqr as lqr
+from ._design.place import place as place
 from ._errors import AmbientError as AmbientError
 from ._errors import GainConditionError as GainConditionError
 from ._errors import NonFiniteError as NonFiniteError
@@ -19,10 +23,6 @@ from ._errors import ReferenceTrajectoryError as ReferenceTrajectoryError
 from ._errors import ShapeError as ShapeError
 from ._errors import SimulationError as SimulationError
 from ._errors import SweepMismatchError as SweepMismatchError
-from ._design.feedback import StateFeedback as StateFeedback
-from ._design.feedback import TimeVaryingStateFeedback as TimeVaryingStateFeedback
-from ._design.lqr import lqr as lqr
-from ._design.place import place as place
 from ._linear import KalmanDecomposition as KalmanDecomposition
 from ._linear import LinearSystem as LinearSystem
 from ._linearize import TrajectoryLinearization as TrajectoryLinearization

@@ -1,0 +1,182 @@
+"""Jacobian linearization of an ambient system, by autodiff, at a point or along a reference.
+
+At an equilibrium ``(x0, u0)`` this is ``Sigma~^ell_0`` of section "Stabilization via
+Linearization in Ambient Euclidean Space"; along a reference it is ``(Sigma:tilde:ell:t)``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._errors import NotEquilibriumError, ReferenceTrajectoryError, ShapeError
+from ._linear import LinearSystem
+from ._system import AbstractSystem
+from ._validate import check_finite, check_shape, shape_str
+
+
+def _constraint_fn(system) -> Callable | None:
+    # ConstrainedSystem and RigidBody both expose f(x) as `constraint`.
+    f = getattr(system, "constraint", None)
+    return f if callable(f) else None
+
+
+def _gain_name(system) -> str:
+    return "k_e" if hasattr(system, "k_e") else "the gain S"
+
+
+def jacobians(system: AbstractSystem, x, u) -> tuple[jax.Array, jax.Array]:
+    """``(dX~/dx, dX~/du)`` at one point, shapes ``(n, n)`` and ``(n, m)`` (forward mode)."""
+    return jax.jacfwd(system.vector_field, argnums=(0, 1))(x, u)
+
+
+def linearize(
+    system: AbstractSystem,
+    x0,
+    u0=None,
+    *,
+    allow_non_equilibrium: bool = False,
+    equilibrium_tol: float = 1e-9,
+    manifold_tol: float | None = 1e-6,
+) -> LinearSystem:
+    """Linearize ``dx/dt = system.vector_field(x, u)`` at ``(x0, u0)`` by autodiff.
+
+    **Arguments:**
+
+    - ``system``: any :class:`~ambient.AbstractSystem`.
+    - ``x0``: shape ``(n,)``, on the state manifold within ``manifold_tol`` (``None``: skip).
+    - ``u0``: shape ``(m,)`` (default zero).
+    - ``allow_non_equilibrium``: linearize even where ``X~(x0, u0) != 0``.
+    - ``equilibrium_tol``: the largest ``||X~(x0, u0)||`` accepted as an equilibrium.
+
+    **Returns:** a :class:`~ambient.LinearSystem` with ``A`` (``(n, n)``), ``B``
+    (``(n, m)``) and, when the system has a constraint ``f``, ``J_f(x0)``.
+
+    **Raises:** :class:`~ambient.NotEquilibriumError` naming ``||X~(x0, u0)||``;
+    :class:`~ambient.ShapeError`; :class:`~ambient.NotOnManifoldError`.
+    """
+    n, m = system.state_dim, system.input_dim
+    x0 = system.check_state(x0, manifold_tol)
+    u0 = jnp.zeros(m) if u0 is None else check_shape("u0", u0, (m,))
+    check_finite("u0", u0)
+    if not allow_non_equilibrium:
+        rate = float(jnp.linalg.norm(system.vector_field(x0, u0)))
+        if not rate <= equilibrium_tol:
+            raise NotEquilibriumError(
+                f"(x0, u0) is not an equilibrium: ||X~(x0, u0)|| = {rate:.3g} > "
+                f"{equilibrium_tol:.3g}. Pass allow_non_equilibrium=True to linearize there "
+                f"anyway, or linearize along a trajectory."
+            )
+    A, B = eqx.filter_jit(jacobians)(system, x0, u0)
+    f = _constraint_fn(system)
+    J = None if f is None else np.asarray(jax.jacfwd(f)(x0))
+    return LinearSystem(
+        np.asarray(A).reshape(n, n),
+        np.asarray(B).reshape(n, m),
+        np.asarray(x0),
+        np.asarray(u0),
+        constraint_jacobian=J,
+        gain_name=_gain_name(system),
+    )
+
+
+class TrajectoryLinearization(eqx.Module):
+    """``A(t)``, ``B(t)`` of ``(Sigma:tilde:ell:t)`` along a reference ``(x0(t), u0(t))``.
+
+    Build it with :func:`linearize_along`, which checks the reference. ``A`` and ``B`` are
+    JAX-traceable in ``t`` (they run inside diffrax).
+    """
+
+    system: AbstractSystem
+    x_ref: Callable
+    u_ref: Callable
+
+    def A(self, t) -> jax.Array:
+        """``dX~/dx (x0(t), u0(t))``, shape ``(n, n)``."""
+        return jax.jacfwd(self.system.vector_field, argnums=0)(self.x_ref(t), self.u_ref(t))
+
+    def B(self, t) -> jax.Array:
+        """``dX~/du (x0(t), u0(t))``, shape ``(n, m)``."""
+        return jax.jacfwd(self.system.vector_field, argnums=1)(self.x_ref(t), self.u_ref(t))
+
+    def at(self, t) -> LinearSystem:
+        """The frozen-time linear system at time ``t`` (concrete)."""
+        f = _constraint_fn(self.system)
+        x0 = self.x_ref(t)
+        return LinearSystem(
+            np.asarray(self.A(t)),
+            np.asarray(self.B(t)),
+            np.asarray(x0),
+            np.asarray(self.u_ref(t)),
+            constraint_jacobian=None if f is None else np.asarray(jax.jacfwd(f)(x0)),
+            gain_name=_gain_name(self.system),
+        )
+
+    def residuals(self, ts) -> dict[str, np.ndarray]:
+        """At times ``ts`` (shape ``(T,)``): ``"dynamics"`` is ``||dx0/dt - X~(x0, u0)||``
+        (``dx0/dt`` by autodiff) and ``"manifold"`` is ``||f(x0(t))||`` (zero without a
+        constraint). Both shape ``(T,)``."""
+        ts = jnp.asarray(ts, dtype=jnp.float64).reshape(-1)
+        f = _constraint_fn(self.system)
+
+        def one(t):
+            x0 = self.x_ref(t)
+            dx0 = jax.jacfwd(self.x_ref)(t)
+            dyn = jnp.linalg.norm(dx0 - self.system.vector_field(x0, self.u_ref(t)))
+            man = jnp.zeros(()) if f is None else jnp.linalg.norm(f(x0))
+            return dyn, man
+
+        dyn, man = eqx.filter_jit(jax.vmap(one))(ts)
+        return {"dynamics": np.asarray(dyn), "manifold": np.asarray(man)}
+
+
+def linearize_along(
+    system: AbstractSystem,
+    x_ref: Callable,
+    u_ref: Callable,
+    ts,
+    *,
+    tol: float = 1e-8,
+) -> TrajectoryLinearization:
+    """Linearize ``system`` along a reference and check the reference at times ``ts``.
+
+    **Arguments:**
+
+    - ``x_ref``, ``u_ref``: JAX-traceable functions of a scalar time, returning shapes
+      ``(n,)`` and ``(m,)`` (for the rigid body, ``ref.state`` and ``ref.u`` of a
+      :class:`~ambient.RigidBodyReference`).
+    - ``ts``: sample times at which the reference is checked, shape ``(T,)``.
+    - ``tol``: the largest residual accepted.
+
+    **Raises:** :class:`~ambient.ReferenceTrajectoryError` when ``x0(t)`` leaves M or does not
+    satisfy ``dx0/dt = X~(x0, u0)``, stating the residual and the time;
+    :class:`~ambient.ShapeError` when the reference has the wrong shapes.
+    """
+    n, m = system.state_dim, system.input_dim
+    t_probe = jnp.zeros(())
+    for name, fn, dim in (("x_ref(t)", x_ref, n), ("u_ref(t)", u_ref, m)):
+        shape = tuple(jax.eval_shape(fn, t_probe).shape)
+        if shape != (dim,):
+            raise ShapeError(
+                f"{name} must return shape ({dim},) for a scalar t, got shape {shape_str(shape)}."
+            )
+    lin = TrajectoryLinearization(system, x_ref, u_ref)
+    ts_np = np.asarray(ts, dtype=np.float64).reshape(-1)
+    res = lin.residuals(ts_np)
+    what = {
+        "manifold": "leaves the manifold: ||f(x0(t))||",
+        "dynamics": "does not satisfy the dynamics: ||dx0/dt - X~(x0, u0)||",
+    }
+    for name in ("manifold", "dynamics"):
+        r = res[name]
+        i = int(np.argmax(np.where(np.isfinite(r), r, np.inf)))
+        if not np.isfinite(r[i]) or r[i] > tol:
+            raise ReferenceTrajectoryError(
+                f"The reference {what[name]} = {r[i]:.3g} at t = {ts_np[i]:.6g} "
+                f"(tolerance {tol:.3g}; largest over {ts_np.size} sample times)."
+            )
+    return lin
