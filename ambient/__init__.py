@@ -42,6 +42,7 @@ from ._simulate import solve_closed_loop as solve_closed_loop
 from ._solvers import RK4 as RK4
 from ._sweep import load_batch as load_batch
 from ._sweep import simulate_batch as simulate_batch
+from ._sweep_cli import run_sweep as run_sweep
 from ._system import AbstractSystem as AbstractSystem
 from ._trajectory import Trajectory as Trajectory
 from .manifolds import so3 as so3

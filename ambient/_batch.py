@@ -42,7 +42,7 @@ class BatchSpec(eqx.Module):
     ts: jax.Array
     solver: diffrax.AbstractSolver
     stepsize_controller: diffrax.AbstractStepSizeController
-    dt0: float | None = eqx.field(static=True)
+    dt0: jax.Array | None  # traced, so sweeps that differ only in dt share a compilation
     max_steps: int = eqx.field(static=True)
     threshold: float = eqx.field(static=True)
     converge_on: tuple[str, ...] = eqx.field(static=True)

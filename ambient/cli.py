@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from . import _sweep_cli
 from ._errors import AmbientError
 
 
@@ -45,6 +46,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     rep.add_argument("--out", default="figures", help="output folder (default: figures)")
     rep.set_defaults(handler=_reproduce)
+    _sweep_cli.add_parser(sub)
     return parser
 
 

@@ -1,14 +1,15 @@
 """Sweep orchestration: chunk files, interrupted runs that resume, manifests, Dask."""
 
 import json
+import re
+import textwrap
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import ambient
-from ambient import so3
+from ambient.cli import main
 
 TS = np.linspace(0.0, 2.0, 21)
 N, CHUNK = 10, 4  # three chunks, the last padded from 2 rows to 4
@@ -17,9 +18,8 @@ N, CHUNK = 10, 4  # three chunks, the last padded from 2 rows to 4
 def _problem():
     system = ambient.RigidBody(k_e=1.0)
     controller = ambient.PDStabilizer(jnp.diag(jnp.array([-1.0, -1.0, 1.0])), 4.0, 2.0)
-    keys = jax.random.split(jax.random.PRNGKey(7), N)
-    Rs = np.asarray(jax.vmap(so3.random)(keys)).reshape(N, 9)
-    return system, controller, np.concatenate([Rs, np.zeros((N, 3))], axis=1)
+    # What `ambient sweep --seed 7 --rate-radius 0 --n 10` samples.
+    return system, controller, ambient.sample_rigid_body_states(7, N, rate_radius=0.0)
 
 
 def _run(x0s=None, **kwargs):
@@ -139,3 +139,84 @@ def test_dask_cluster_gives_the_same_numbers(tmp_path, reference):
         assert sorted(done) == [0, 1, 2]
         _assert_same(result, reference)
     _assert_same(ambient.load_batch(tmp_path), reference)
+
+
+# -- the command line ---------------------------------------------------------------------
+
+_FLAGS = "--n 10 --seed 7 --rate-radius 0 --t1 2 --n-save 21 --dt 0.02 --chunk-size 4"
+
+
+def _cli(capsys, *args):
+    rc = main(["sweep", *_FLAGS.split(), *args])
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
+def test_cli_sweep_reports_the_same_numbers(tmp_path, capsys, reference):
+    rc, out, _ = _cli(capsys, "--threshold", "0.3", "--out", str(tmp_path), "--plot")
+    assert rc == 0
+    expected = reference.report()
+    saved = json.loads((tmp_path / "report.json").read_text())["report"]
+    assert saved["n_converged"] == expected.n_converged
+    assert saved["n_diverged"] == expected.n_diverged
+    assert saved["worst_final_error"] == expected.worst_final_error
+    assert saved["interval"] == list(expected.interval)
+    assert f"converged {expected.n_converged}," in out
+    assert (tmp_path / "sweep.png").stat().st_size > 0
+    _assert_same(ambient.load_batch(tmp_path), reference)
+    # The same sweep as a Python function, from a TOML file, with a flag-style override.
+    config = tmp_path / "sweep.toml"
+    config.write_text(
+        textwrap.dedent(
+            """\
+            controller = "pd"
+            n = 10
+            seed = 7
+            rate_radius = 0
+            t1 = 2
+            n_save = 21
+            dt = 0.02
+            chunk_size = 4
+            threshold = 0.5
+            """
+        )
+    )
+    report = ambient.run_sweep(config, threshold=0.3, progress=False)
+    assert report.to_dict() == saved
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("n = 10\nseed = \n", r"bad\.toml: invalid TOML: .*line 2"),
+        ("n = 10\nchunksize = 4\n", r"bad\.toml: unknown key 'chunksize'; known keys: model"),
+        ('n = "ten"\n', r"bad\.toml: 'n' must be an integer, got str 'ten'"),
+        ("threshold = true\n", r"bad\.toml: 'threshold' must be a number, got bool True"),
+        ('controller = "lqr"\n', r"'controller' must be one of \['pd', 'pid'"),
+        ("[rigid_body]\nk_e = 1.0\n", r"unknown key 'rigid_body'"),
+    ],
+)
+def test_bad_toml_gets_a_one_line_error(tmp_path, capsys, text, message):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    rc = main(["sweep", "--config", str(path)])
+    out, err = capsys.readouterr()
+    assert rc == 1
+    assert err.count("\n") == 1 and err.startswith("ambient: error: ")
+    assert re.search(message, err)
+    assert "Traceback" not in err and out == ""
+
+
+def test_bad_flags_get_a_one_line_error(tmp_path, capsys):
+    rc = main(["sweep", "--config", str(tmp_path / "missing.toml")])
+    err = capsys.readouterr().err
+    assert rc == 1 and "cannot read the config file" in err and err.count("\n") == 1
+    rc = main(["sweep", "--n", "0"])
+    assert rc == 1 and "'n' must be >= 1, got 0" in capsys.readouterr().err
+    rc = main(["sweep", "--plot"])
+    assert rc == 1 and "give --out DIR too" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as e:
+        main(["sweep", "--n", "ten"])
+    assert e.value.code == 2
+    err = capsys.readouterr().err
+    assert "invalid int value: 'ten'" in err and err.count("\n") == 1

@@ -1,0 +1,277 @@
+"""``ambient sweep``: a Monte-Carlo verification from named models and controllers.
+
+Options come from defaults, then a TOML file (``--config``, read with :mod:`tomllib`), then
+command-line flags, each overriding the one before. The TOML file is a flat table whose keys
+are the option names below (``chunk_size``, not ``chunk-size``). :func:`run_sweep` is the
+same thing as a Python function.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import tomllib
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+_PAPER_R0 = np.diag([-1.0, -1.0, 1.0])
+_CONTROLLERS = (
+    "pd",
+    "pid",
+    "tracking_compensated_pd",
+    "tracking_compensated_pid",
+    "tracking_pd",
+    "tracking_pd_cross",
+)
+
+
+@dataclasses.dataclass(frozen=True)
+class _Option:
+    type: type
+    default: Any
+    help: str
+    choices: tuple[str, ...] | None = None
+
+
+OPTIONS: dict[str, _Option] = {
+    "model": _Option(str, "rigid_body", "the model", ("rigid_body",)),
+    "controller": _Option(
+        str,
+        "pd",
+        "pd (linear:control:rigid), pid (PID:rigid), tracking_compensated_pd "
+        "(Delta:u:rigid), tracking_compensated_pid (Delta:u:rigid:PID), tracking_pd "
+        "(delta:u:kpd), tracking_pd_cross (delta:u:kpd:Omega0)",
+        _CONTROLLERS,
+    ),
+    "target": _Option(
+        str,
+        "paper",
+        "the rest attitude stabilized (paper: diag(-1,-1,1), or identity); the tracking laws "
+        "track the paper's reference trajectory, or rest at this attitude with --reference rest",
+        ("paper", "identity"),
+    ),
+    "reference": _Option(
+        str, "paper", "tracking laws: the paper's reference trajectory or rest", ("paper", "rest")
+    ),
+    "k_e": _Option(float, 1.0, "constraint gain of (rigid:tilde:eq)"),
+    "K_P": _Option(float, 4.0, "proportional gain (times I; k_P for the tracking PD laws)"),
+    "K_D": _Option(float, 2.0, "derivative gain (times I)"),
+    "K_I": _Option(float, 1.0, "integral gain (times I), PID laws"),
+    "eps": _Option(float, 1.0, "epsilon of (delta:u:kpd:Omega0)"),
+    "n": _Option(int, 1000, "number of random initial conditions"),
+    "seed": _Option(int, 0, "seed of the samplers"),
+    "rate_radius": _Option(float, 1.0, "initial rates uniform in the ball of this radius"),
+    "t1": _Option(float, 10.0, "final time (the run spans [0, t1])"),
+    "dt": _Option(float, 0.01, "fixed step of RK4 (ignored by tsit5)"),
+    "solver": _Option(str, "rk4", "rk4 (fixed step dt) or tsit5 (adaptive)", ("rk4", "tsit5")),
+    "rtol": _Option(float, 1e-8, "relative tolerance of tsit5"),
+    "atol": _Option(float, 1e-10, "absolute tolerance of tsit5"),
+    "n_save": _Option(int, 101, "save points on [0, t1]; convergence times resolve to these"),
+    "threshold": _Option(float, 1e-2, "converged when every error stays <= this"),
+    "chunk_size": _Option(int, 1024, "trajectories per chunk (bounds memory)"),
+    "confidence": _Option(float, 0.95, "level of the interval on the converged fraction"),
+    "ci_method": _Option(
+        str, "wilson", "interval on the converged fraction", ("wilson", "clopper-pearson")
+    ),
+    "out": _Option(str, "", "folder for chunk files (resumable), report.json and sweep.png"),
+    "dask": _Option(str, "", "address of a dask.distributed scheduler to run the chunks on"),
+    "plot": _Option(bool, False, "write sweep.png into --out"),
+}
+
+_TYPE_NAMES = {int: "an integer", float: "a number", str: "a string", bool: "true or false"}
+
+
+def _coerce(key: str, value, source: str):
+    opt = OPTIONS[key]
+    ok = isinstance(value, opt.type) and not (opt.type is int and isinstance(value, bool))
+    if opt.type is float and isinstance(value, int) and not isinstance(value, bool):
+        value, ok = float(value), True
+    if not ok:
+        raise ValueError(
+            f"{source}: '{key}' must be {_TYPE_NAMES[opt.type]}, got "
+            f"{type(value).__name__} {value!r}."
+        )
+    if opt.choices is not None and value not in opt.choices:
+        raise ValueError(f"{source}: '{key}' must be one of {list(opt.choices)}, got {value!r}.")
+    return value
+
+
+def load_config(path: str | Path) -> dict[str, Any]:
+    """Read a sweep configuration from a TOML file: a flat table of known option names.
+
+    **Raises:** ``ValueError`` with a one-line message for a syntax error, an unknown key or
+    a value of the wrong type; ``OSError`` when the file cannot be read.
+    """
+    path = Path(path)
+    try:
+        with path.open("rb") as f:
+            data = tomllib.load(f)
+    except tomllib.TOMLDecodeError as e:
+        raise ValueError(f"{path}: invalid TOML: {e}") from None
+    except OSError as e:
+        raise OSError(f"cannot read the config file {path}: {e.strerror}") from None
+    unknown = sorted(set(data) - set(OPTIONS))
+    if unknown:
+        raise ValueError(
+            f"{path}: unknown key{'s' if len(unknown) > 1 else ''} "
+            f"{', '.join(repr(k) for k in unknown)}; known keys: {', '.join(OPTIONS)}."
+        )
+    return {k: _coerce(k, v, str(path)) for k, v in data.items()}
+
+
+def _options(overrides: Mapping[str, Any], source: str) -> dict[str, Any]:
+    unknown = sorted(set(overrides) - set(OPTIONS))
+    if unknown:
+        raise ValueError(f"{source}: unknown options {unknown}; known: {list(OPTIONS)}.")
+    options = {k: o.default for k, o in OPTIONS.items()}
+    options.update({k: _coerce(k, v, source) for k, v in overrides.items()})
+    return options
+
+
+def _build(o: Mapping[str, Any]):
+    """The system and controller named by the options."""
+    from . import (
+        PDStabilizer,
+        PIDStabilizer,
+        RigidBody,
+        TrackingCompensatedPD,
+        TrackingCompensatedPID,
+        TrackingPD,
+        TrackingPDCrossTerm,
+        paper_reference,
+    )
+
+    system = RigidBody(k_e=o["k_e"])
+    R0 = _PAPER_R0 if o["target"] == "paper" else np.eye(3)
+    name = o["controller"]
+    if name == "pd":
+        return system, PDStabilizer(R0, o["K_P"], o["K_D"])
+    if name == "pid":
+        return system, PIDStabilizer(R0, o["K_P"], o["K_I"], o["K_D"])
+    ref = paper_reference() if o["reference"] == "paper" else R0
+    if name == "tracking_compensated_pd":
+        return system, TrackingCompensatedPD(ref, o["K_P"], o["K_D"])
+    if name == "tracking_compensated_pid":
+        return system, TrackingCompensatedPID(ref, o["K_P"], o["K_I"], o["K_D"])
+    if name == "tracking_pd":
+        return system, TrackingPD(ref, o["K_P"], o["K_D"])
+    return system, TrackingPDCrossTerm(ref, o["K_P"], o["K_D"], o["eps"])
+
+
+def run_sweep(config: str | Path | None = None, *, progress: bool | None = None, **options):
+    """Run a named Monte-Carlo verification, as ``ambient sweep`` does.
+
+    Initial attitudes are uniform on SO(3) and rates uniform in a ball
+    (:func:`~ambient.sample_rigid_body_states`, from ``seed``).
+
+    **Arguments:** ``config``, an optional TOML file; ``options``, the options of
+    ``ambient sweep --help`` by name (``n=1000, controller="pid", ...``), overriding the
+    file; ``progress`` as for :func:`~ambient.simulate_batch`.
+
+    **Returns:** the :class:`~ambient.VerificationReport`. With ``out``, the chunks go to
+    ``out/`` (rerunning resumes) and the numbers to ``out/report.json``.
+    """
+    return _run(_resolve(config, options), progress)
+
+
+# Options that do not change the simulated numbers, so a rerun with new values resumes.
+_NOT_IN_MANIFEST = ("out", "dask", "plot", "confidence", "ci_method")
+
+
+def _resolve(config, overrides: Mapping[str, Any]) -> dict[str, Any]:
+    base = load_config(config) if config is not None else {}
+    o = _options(base | dict(overrides), "options")
+    for key, least in (("n", 1), ("n_save", 2), ("chunk_size", 1)):
+        if o[key] < least:
+            raise ValueError(f"'{key}' must be >= {least}, got {o[key]}.")
+    for key in ("t1", "dt", "threshold"):
+        if not (np.isfinite(o[key]) and o[key] > 0):
+            raise ValueError(f"'{key}' must be a positive number, got {o[key]!r}.")
+    if o["plot"] and not o["out"]:
+        raise ValueError("'plot' writes sweep.png into the 'out' folder: give --out DIR too.")
+    return o
+
+
+def _run(o: Mapping[str, Any], progress: bool | None):
+    import diffrax
+
+    from . import RK4, sample_rigid_body_states, simulate_batch
+
+    system, controller = _build(o)
+    x0s = sample_rigid_body_states(o["seed"], o["n"], rate_radius=o["rate_radius"])
+    ts = np.linspace(0.0, o["t1"], o["n_save"])
+    fixed = o["solver"] == "rk4"
+    out = Path(o["out"]) if o["out"] else None
+    result = simulate_batch(
+        system,
+        controller,
+        x0s,
+        ts,
+        solver=RK4() if fixed else diffrax.Tsit5(),
+        dt=o["dt"] if fixed else None,
+        rtol=o["rtol"],
+        atol=o["atol"],
+        threshold=o["threshold"],
+        chunk_size=o["chunk_size"],
+        directory=out,
+        metadata={"options": {k: v for k, v in o.items() if k not in _NOT_IN_MANIFEST}},
+        client=o["dask"] or None,
+        progress=progress,
+    )
+    report = result.report(confidence=o["confidence"], method=o["ci_method"])
+    if out is not None:
+        (out / "report.json").write_text(
+            json.dumps({"options": dict(o), "report": report.to_dict()}, indent=1) + "\n"
+        )
+        if o["plot"]:
+            from . import plot
+
+            plot.save(report.plot(title=f"{o['controller']} on {o['model']}"), out / "sweep.png")
+    return report
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    """Add the ``sweep`` subcommand to an ``argparse`` subparsers object."""
+    p = subparsers.add_parser(
+        "sweep",
+        help="Monte-Carlo verification over random initial conditions",
+        description="Simulate a closed loop from random initial conditions (attitudes "
+        "uniform on SO(3), rates in a ball) and report the converged fraction with a "
+        "confidence interval, the worst final error and the slowest convergence. Options "
+        "come from --config FILE.toml (a flat table of the option names with underscores) "
+        "and are overridden by flags.",
+    )
+    p.add_argument("--config", metavar="FILE.toml", help="TOML file of options")
+    for key, opt in OPTIONS.items():
+        flag = "--" + key.replace("_", "-")
+        if opt.type is bool:
+            p.add_argument(flag, dest=key, action="store_true", default=None, help=opt.help)
+        else:
+            p.add_argument(
+                flag,
+                dest=key,
+                type=opt.type,
+                default=None,
+                choices=opt.choices,
+                help=f"{opt.help} (default {opt.default!r})",
+            )
+    p.set_defaults(handler=handle)
+    return p
+
+
+def handle(args: argparse.Namespace) -> int:
+    """Run ``ambient sweep`` from parsed arguments and print the report."""
+    flags = {k: getattr(args, k) for k in OPTIONS if getattr(args, k) is not None}
+    o = _resolve(args.config, flags)
+    report = _run(o, None)
+    print(report.summary())
+    if o["out"]:
+        out = Path(o["out"])
+        print(f"wrote {out / 'report.json'} and {report.n} trajectories' chunks in {out}")
+        if o["plot"]:
+            print(f"wrote {out / 'sweep.png'}")
+    return 0
