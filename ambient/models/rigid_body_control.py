@@ -50,8 +50,8 @@ def pid_matrix(K_P, K_I, K_D) -> np.ndarray:
 
 def tracking_epsilon_bound(k_P: float, K_D) -> float:
     """Theorem ``delta:4``'s bound: ``min{sqrt(k_P), 4 k_P l_min(K_D) / (4 k_P + l_max(K_D)^2)}``."""
-    K_D = gain_matrix("K_D", K_D)
-    eig = np.linalg.eigvalsh(0.5 * (K_D + K_D.T))
+    k_P, K_D = _check_kp_kd(k_P, K_D)
+    eig = np.linalg.eigvalsh(K_D)
     return float(min(np.sqrt(k_P), 4 * k_P * eig[0] / (4 * k_P + eig[-1] ** 2)))
 
 
