@@ -13,6 +13,12 @@ from ._design.feedback import StateFeedback as StateFeedback
 from ._design.feedback import TimeVaryingStateFeedback as TimeVaryingStateFeedback
 from ._design.lqr import lqr as lqr
 from ._design.place import place as place
+from ._design.schedule import GainSchedule as GainSchedule
+from ._design.schedule import euclidean_distance as euclidean_distance
+from ._design.schedule import rigid_body_distance as rigid_body_distance
+from ._design.schedule import schedule_lqr as schedule_lqr
+from ._design.tvlqr import TimeVaryingGain as TimeVaryingGain
+from ._design.tvlqr import tvlqr as tvlqr
 from ._errors import AmbientError as AmbientError
 from ._errors import GainConditionError as GainConditionError
 from ._errors import NonFiniteError as NonFiniteError

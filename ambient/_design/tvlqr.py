@@ -26,6 +26,7 @@ class TimeVaryingGain(eqx.Module):
     ts: jax.Array
     Ps: jax.Array
 
+    @eqx.filter_jit
     def P(self, t) -> jax.Array:
         """The Riccati solution ``P(t)``, shape ``(n, n)``."""
         n = self.Ps.shape[1]
@@ -33,6 +34,7 @@ class TimeVaryingGain(eqx.Module):
         flat = self.Ps.reshape(self.ts.shape[0], n * n)
         return diffrax.LinearInterpolation(self.ts, flat).evaluate(t).reshape(n, n)
 
+    @eqx.filter_jit
     def __call__(self, t) -> jax.Array:
         return self.R_inv @ self.linearization.B(t).T @ self.P(t)
 
