@@ -37,7 +37,7 @@ def solve_closed_loop(
     ts: jax.Array,
     solver: diffrax.AbstractSolver,
     stepsize_controller: diffrax.AbstractStepSizeController,
-    dt0: float | None,
+    dt0: float | jax.Array | None,
     max_steps: int,
 ):
     """Integrate ``dx/dt = system.vector_field(x, controller(t, x, z))`` with the controller
@@ -117,13 +117,22 @@ def simulate(
     if ts.ndim != 1 or ts.shape[0] < 2:
         raise ShapeError(f"ts must have shape (T,) with T >= 2, got shape {shape_str(ts.shape)}.")
     check_finite("ts", ts)
-    if not bool(jnp.all(jnp.diff(ts) > 0)):
-        raise ValueError("ts must be strictly increasing.")
+    steps = np.diff(np.asarray(ts))
+    if not np.all(steps > 0):
+        i = int(np.argmin(steps > 0))
+        raise ValueError(
+            f"ts must be strictly increasing, but ts[{i + 1}] = {float(ts[i + 1])!r} <= "
+            f"ts[{i}] = {float(ts[i])!r}."
+        )
     if dt is not None and not (np.isfinite(dt) and dt > 0):
         raise ValueError(f"dt must be a positive number or None, got {dt!r}.")
     solver = diffrax.Tsit5() if solver is None else solver
     stepping = _stepping(solver, dt, rtol, atol)
-    xs, zs, us, ok = solve_closed_loop(system, controller, x0, ts, solver, stepping, dt, max_steps)
+    # A traced step size: runs that differ only in dt share one compilation.
+    dt0 = None if dt is None else jnp.asarray(dt, dtype=jnp.float64)
+    xs, zs, us, ok = solve_closed_loop(
+        system, controller, x0, ts, solver, stepping, dt0, max_steps
+    )
     traj = Trajectory.from_arrays(system, controller, ts, xs, zs, us, bool(ok))
     if throw and traj.status != "success":
         raise SimulationError(traj.message)
