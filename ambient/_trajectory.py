@@ -38,7 +38,16 @@ class Trajectory:
     @classmethod
     def from_arrays(cls, system, controller, ts, xs, zs, us, ok: bool) -> Trajectory:
         x_refs, _ = jax.vmap(controller.reference)(ts)
-        metrics = jax.vmap(system.metrics)(xs, x_refs)
+        # vmap returns dicts with sorted keys; keep the system's order for CSV columns/plots.
+        order: list[str] = []
+
+        def one(x, x_ref):
+            m = system.metrics(x, x_ref)
+            order[:] = list(m)
+            return m
+
+        batched = jax.vmap(one)(xs, x_refs)
+        metrics = {k: batched[k] for k in order}
         ts, xs = np.asarray(ts), np.asarray(xs)
         finite = np.all(np.isfinite(xs), axis=1)
         t_failure = float(ts[np.argmin(finite)]) if not finite.all() else float("nan")
