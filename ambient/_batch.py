@@ -44,7 +44,7 @@ class BatchSpec(eqx.Module):
     stepsize_controller: diffrax.AbstractStepSizeController
     dt0: jax.Array | None  # traced, so sweeps that differ only in dt share a compilation
     max_steps: int = eqx.field(static=True)
-    threshold: float = eqx.field(static=True)
+    threshold: jax.Array  # traced too
     converge_on: tuple[str, ...] = eqx.field(static=True)
     history: bool = eqx.field(static=True)
 

@@ -119,7 +119,7 @@ def simulate_batch(
         stepsize_controller=_stepping(solver, dt, rtol, atol),
         dt0=None if dt is None else jnp.asarray(dt, dtype=jnp.float64),
         max_steps=int(max_steps),
-        threshold=float(threshold),
+        threshold=jnp.asarray(threshold, dtype=jnp.float64),
         converge_on=converge_on,
         history=bool(history),
     )
@@ -231,9 +231,7 @@ def load_batch(directory: str | os.PathLike) -> BatchResult:
         raise FileNotFoundError(f"No sweep manifest {path}.")
     params = json.loads(path.read_text())["params"]
     n_chunks = -(-params["n_trajectories"] // params["chunk_size"])
-    store = _Store.__new__(_Store)
-    store.directory = directory
-    chunks = store.load_finished(n_chunks)
+    chunks = _load_chunks(directory, n_chunks)
     missing = [i for i in range(n_chunks) if i not in chunks]
     if missing:
         raise FileNotFoundError(
@@ -279,16 +277,20 @@ class _Store:
         return f"chunk_{i:06d}.npz"
 
     def load_finished(self, n_chunks: int) -> dict[int, dict[str, np.ndarray]]:
-        out = {}
-        for i in range(n_chunks):
-            path = self.directory / self.chunk_name(i)
-            if path.exists():
-                with np.load(path) as data:
-                    out[i] = {k: data[k] for k in data.files}
-        return out
+        return _load_chunks(self.directory, n_chunks)
 
     def write_chunk(self, i: int, arrays: dict[str, np.ndarray]) -> None:
         _atomic_write(self.directory / self.chunk_name(i), lambda f: np.savez(f, **arrays))  # type: ignore[arg-type]
+
+
+def _load_chunks(directory: Path, n_chunks: int) -> dict[int, dict[str, np.ndarray]]:
+    out = {}
+    for i in range(n_chunks):
+        path = directory / _Store.chunk_name(i)
+        if path.exists():
+            with np.load(path) as data:
+                out[i] = {k: data[k] for k in data.files}
+    return out
 
 
 def _atomic_write(path: Path, write: Callable) -> None:

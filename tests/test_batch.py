@@ -132,7 +132,8 @@ def test_initial_angle_is_the_geodesic_distance_to_the_target(setup):
 
 def test_chunk_size_does_not_change_the_numbers(setup):
     system, controller, x0s, result, _ = setup
-    # 16 = 6 + 6 + 4: the last chunk is padded to 6 rows.
+    # 16 = 6 + 6 + 4: the last chunk is padded to 6 rows. The drift, now also judged, is
+    # far below the threshold except on the planted trajectory, which diverges anyway.
     other = ambient.simulate_batch(
         system,
         controller,
@@ -141,7 +142,6 @@ def test_chunk_size_does_not_change_the_numbers(setup):
         solver=ambient.RK4(),
         dt=DT,
         threshold=THRESHOLD,
-        converge_on=("err_R", "err_Omega"),
         chunk_size=6,
         manifold_tol=None,
         progress=False,

@@ -11,14 +11,14 @@ import pytest
 import ambient
 from ambient.cli import main
 
-TS = np.linspace(0.0, 2.0, 21)
-N, CHUNK = 10, 4  # three chunks, the last padded from 2 rows to 4
+TS = np.linspace(0.0, 3.0, 31)
+N, CHUNK = 16, 6  # three chunks, the last padded from 4 rows to 6
 
 
 def _problem():
     system = ambient.RigidBody(k_e=1.0)
     controller = ambient.PDStabilizer(jnp.diag(jnp.array([-1.0, -1.0, 1.0])), 4.0, 2.0)
-    # What `ambient sweep --seed 7 --rate-radius 0 --n 10` samples.
+    # What `ambient sweep --seed 7 --rate-radius 0 --n 16` samples.
     return system, controller, ambient.sample_rigid_body_states(7, N, rate_radius=0.0)
 
 
@@ -143,7 +143,7 @@ def test_dask_cluster_gives_the_same_numbers(tmp_path, reference):
 
 # -- the command line ---------------------------------------------------------------------
 
-_FLAGS = "--n 10 --seed 7 --rate-radius 0 --t1 2 --n-save 21 --dt 0.02 --chunk-size 4"
+_FLAGS = "--n 16 --seed 7 --rate-radius 0 --t1 3 --n-save 31 --dt 0.02 --chunk-size 6"
 
 
 def _cli(capsys, *args):
@@ -170,13 +170,13 @@ def test_cli_sweep_reports_the_same_numbers(tmp_path, capsys, reference):
         textwrap.dedent(
             """\
             controller = "pd"
-            n = 10
+            n = 16
             seed = 7
             rate_radius = 0
-            t1 = 2
-            n_save = 21
+            t1 = 3
+            n_save = 31
             dt = 0.02
-            chunk_size = 4
+            chunk_size = 6
             threshold = 0.5
             """
         )
