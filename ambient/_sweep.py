@@ -153,6 +153,10 @@ def simulate_batch(
             },
             "metadata": dict(metadata or {}),
         }
+        try:  # normalised as JSON stores it, so tuples and lists compare equal on resume
+            params = json.loads(json.dumps(params))
+        except TypeError as e:
+            raise TypeError(f"metadata must be JSON-serializable: {e}") from None
         store = _Store(Path(directory), params)
         chunks.update(store.load_finished(n_chunks))
     todo = [i for i in range(n_chunks) if i not in chunks]
@@ -271,6 +275,8 @@ class _Store:
                 )
         else:
             _atomic_write(path, lambda f: f.write(json.dumps(manifest, indent=1).encode()))
+        for stale in directory.glob(".chunk_*.tmp"):  # left by a run killed mid-write
+            stale.unlink(missing_ok=True)
 
     @staticmethod
     def chunk_name(i: int) -> str:

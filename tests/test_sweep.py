@@ -92,14 +92,26 @@ def test_chunk_files_hold_the_rows_of_their_chunk(tmp_path, reference):
 
 
 def test_resume_refuses_a_directory_of_another_sweep(tmp_path):
-    _run(directory=tmp_path, metadata={"seed": 7})
+    meta = {"seed": 7, "box": (1, 2)}
+    _run(directory=tmp_path, metadata=meta)
+    (tmp_path / ".chunk_000001.npz.x1.tmp").write_bytes(b"partial")  # as if killed mid-write
+    computed = []
+    # JSON has no tuples: a list is the same metadata.
+    _run(
+        directory=tmp_path,
+        metadata=meta | {"box": [1, 2]},
+        on_chunk=lambda i, n: computed.append(i),
+    )
+    assert computed == [] and not list(tmp_path.glob(".*"))
     with pytest.raises(ambient.SweepMismatchError, match=r"different sweep \(threshold: 0.3"):
-        _run(directory=tmp_path, threshold=0.1, metadata={"seed": 7})
+        _run(directory=tmp_path, threshold=0.1, metadata=meta)
     with pytest.raises(ambient.SweepMismatchError, match="metadata"):
-        _run(directory=tmp_path, metadata={"seed": 8})
+        _run(directory=tmp_path, metadata=meta | {"seed": 8})
     _, _, x0s = _problem()
     with pytest.raises(ambient.SweepMismatchError, match="fingerprint"):
-        _run(x0s=x0s[::-1].copy(), directory=tmp_path, metadata={"seed": 7})
+        _run(x0s=x0s[::-1].copy(), directory=tmp_path, metadata=meta)
+    with pytest.raises(TypeError, match="metadata must be JSON-serializable"):
+        _run(directory=tmp_path, metadata={"key": object()})
 
 
 def test_unfinished_sweep_does_not_load(tmp_path):
