@@ -52,6 +52,7 @@ from ._sweep_cli import run_sweep as run_sweep
 from ._system import AbstractSystem as AbstractSystem
 from ._trajectory import Trajectory as Trajectory
 from .manifolds import so3 as so3
+from .manifolds import sphere as sphere
 from .models.rigid_body import RigidBody as RigidBody
 from .models.rigid_body import pack_state as pack_state
 from .models.rigid_body import unpack_state as unpack_state
@@ -68,5 +69,9 @@ from .models.rigid_body_control import tracking_epsilon_bound as tracking_epsilo
 from .models.rigid_body_reference import RigidBodyReference as RigidBodyReference
 from .models.rigid_body_reference import constant_reference as constant_reference
 from .models.rigid_body_reference import paper_reference as paper_reference
+from .models.spherical_pendulum import pendulum_constraint as pendulum_constraint
+from .models.spherical_pendulum import pendulum_state as pendulum_state
+from .models.spherical_pendulum import spherical_pendulum as spherical_pendulum
+from .models.spherical_pendulum import upright_state as upright_state
 
 __version__ = "0.1.0"

@@ -1,0 +1,69 @@
+"""The spherical pendulum on TS^2, inside R^6, built through :class:`~ambient.ConstrainedSystem`.
+
+State ``x = (q, dq)``, shape ``(6,)``: ``q`` (shape ``(3,)``) is the unit vector from the
+pivot to the bob, ``dq`` its velocity. ``M = TS^2 = {|q| = 1, q . dq = 0}``. ``q = e3`` is the
+upright (inverted) position; gravity pulls along ``-e3``. The input is a torque ``tau`` about
+the pivot (shape ``(3,)``); its component along ``q`` does nothing.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from .._constrained import ConstrainedSystem
+from .._errors import GainConditionError
+from .._validate import check_shape
+
+
+def pendulum_state(q, dq) -> jax.Array:
+    """Pack ``q`` and ``dq`` (shapes ``(3,)``) into a state of shape ``(6,)``."""
+    return jnp.concatenate([check_shape("q", q, (3,)), check_shape("dq", dq, (3,))])
+
+
+def upright_state() -> jax.Array:
+    """The upright equilibrium ``(e3, 0)``, shape ``(6,)`` (with zero torque)."""
+    return jnp.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
+
+
+def pendulum_constraint(x) -> jax.Array:
+    """``f(q, dq) = (|q|^2 - 1, q . dq)``, shape ``(2,)``; ``TS^2 = f^-1(0)``."""
+    q, dq = x[:3], x[3:]
+    return jnp.array([q @ q - 1.0, q @ dq])
+
+
+def spherical_pendulum(
+    gravity: float = 9.81, length: float = 1.0, mass: float = 1.0, gain=1.0
+) -> ConstrainedSystem:
+    """The spherical pendulum, a point mass on a massless rod, as a modified ambient system.
+
+    The ambient dynamics on R^6 (``q != 0``) are::
+
+        dq/dt  = dq
+        ddq/dt = -(|dq|^2 / |q|^2) q + P(q) (-(g / l) e3) + (tau x q) / (m l^2),
+        P(q)   = I - q q^T / |q|^2
+
+    Every set ``{|q| = r, q . dq = 0}`` is invariant under them (``q . dq`` is conserved and
+    ``d|q|^2/dt = 2 q . dq``), so TS^2 is a leaf of an invariant foliation, as section "The
+    Setup" requires. The library then subtracts ``grad V``, ``V = 1/2 f^T S f`` with
+    :func:`pendulum_constraint`.
+
+    **Arguments:** ``gravity``, ``length``, ``mass`` (positive); ``gain``: ``S`` as for
+    :class:`~ambient.ConstrainedSystem` (a scalar ``>= 0`` or a 2x2 positive-definite matrix).
+    """
+    g, l, m = float(gravity), float(length), float(mass)
+    if not (g >= 0 and l > 0 and m > 0):
+        raise GainConditionError(
+            f"gravity must be >= 0 and length, mass > 0; got {g!r}, {l!r}, {m!r}."
+        )
+    e3 = jnp.array([0.0, 0.0, 1.0])
+
+    def dynamics(x, tau):
+        q, dq = x[:3], x[3:]
+        qq = q @ q
+        gravity_acc = -(g / l) * e3
+        tangential = gravity_acc - (q @ gravity_acc) / qq * q
+        ddq = -(dq @ dq) / qq * q + tangential + jnp.cross(tau, q) / (m * l**2)
+        return jnp.concatenate([dq, ddq])
+
+    return ConstrainedSystem(dynamics, 6, 3, pendulum_constraint, gain, manifold_dim=4)
