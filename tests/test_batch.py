@@ -279,3 +279,32 @@ def test_report_plot_shows_every_trajectory():
     import matplotlib.pyplot as plt
 
     plt.close(fig)
+
+
+def test_any_system_batches_and_matches_a_closed_form():
+    # A point on the unit circle in R^2, turned by u: dx/dt = u J x, with f(x) = |x|^2 - 1.
+    # Feedback u = -2 x_2 = -2 sin(theta) gives d(theta)/dt = -2 sin(theta), whose solution
+    # is tan(theta/2) = tan(theta0/2) exp(-2 t); the error |x - (1, 0)| = 2 |sin(theta/2)|
+    # decreases monotonically.
+    system = ambient.ConstrainedSystem(
+        lambda x, u: u[0] * jnp.array([-x[1], x[0]]),
+        2,
+        1,
+        lambda x: jnp.array([x @ x - 1.0]),
+    )
+    controller = ambient.StateFeedback(np.array([[0.0, 2.0]]), np.array([1.0, 0.0]))
+    theta0 = np.linspace(-3.0, 3.0, 8)
+    x0s = np.stack([np.cos(theta0), np.sin(theta0)], axis=1)
+    result = ambient.simulate_batch(
+        system, controller, x0s, TS, threshold=0.05, converge_on=["err"], **_kwargs()
+    )
+    theta = 2 * np.arctan(np.tan(theta0[:, None] / 2) * np.exp(-2 * TS[None, :]))
+    np.testing.assert_allclose(result.x_final[:, 0], np.cos(theta[:, -1]), atol=1e-8)
+    np.testing.assert_allclose(result.x_final[:, 1], np.sin(theta[:, -1]), atol=1e-8)
+    err = 2 * np.abs(np.sin(theta / 2))
+    converged = err[:, -1] <= 0.05
+    assert converged.sum() == 6  # theta0 = +-3 is too close to pi to make it by t = 3
+    np.testing.assert_array_equal(result.status, np.where(converged, 0, 1))
+    for i in np.flatnonzero(converged):
+        assert result.t_converged[i] == TS[np.argmax(err[i] <= 0.05)]
+    assert np.all(np.isnan(result.initial_angle))  # only the rigid body has one
