@@ -51,6 +51,8 @@ from ._sweep import simulate_batch as simulate_batch
 from ._sweep_cli import run_sweep as run_sweep
 from ._system import AbstractSystem as AbstractSystem
 from ._trajectory import Trajectory as Trajectory
+from .interop.python_control import from_statespace as from_statespace
+from .interop.python_control import to_statespace as to_statespace
 from .manifolds import so3 as so3
 from .manifolds import sphere as sphere
 from .models.rigid_body import RigidBody as RigidBody
