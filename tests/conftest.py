@@ -27,7 +27,8 @@ settings.register_profile(
 settings.register_profile("thorough", max_examples=1000, deadline=None)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
-_finite = {"allow_nan": False, "allow_infinity": False}
+# XLA on the CPU flushes subnormals to zero, so they are left out.
+_finite = {"allow_nan": False, "allow_infinity": False, "allow_subnormal": False}
 
 
 def vectors(bound: float = 10.0) -> st.SearchStrategy[np.ndarray]:
@@ -66,3 +67,9 @@ def rotation_vectors(min_angle: float = 0.0, max_angle: float = np.pi - 1e-6):
     return st.tuples(unit_vectors(), st.floats(min_angle, max_angle, **_finite)).map(
         lambda p: p[0] * p[1]
     )
+
+
+def assert_close(actual, desired, *, atol: float = 1e-14, rtol: float = 0.0) -> None:
+    """``assert_allclose`` with an absolute tolerance by default (NumPy's rtol=1e-7 hides
+    errors in entries of size one)."""
+    np.testing.assert_allclose(np.asarray(actual), np.asarray(desired), rtol=rtol, atol=atol)

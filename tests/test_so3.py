@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 import scipy.stats
-from conftest import matrices, rotation_vectors, rotations, unit_vectors, vectors
+from conftest import assert_close, matrices, rotation_vectors, rotations, unit_vectors, vectors
 from hypothesis import assume, given, settings
 from scipy.spatial.transform import Rotation
 
@@ -80,9 +80,9 @@ AXIS = np.array([1.0, -2.0, 0.5]) / np.linalg.norm([1.0, -2.0, 0.5])
 @given(matrices())
 def test_sym_skew_orthogonal_decomposition(a):
     s, k = np.asarray(sym(a)), np.asarray(skew(a))
-    np.testing.assert_allclose(s, 0.5 * (a + a.T), atol=1e-15)
-    np.testing.assert_allclose(k, 0.5 * (a - a.T), atol=1e-15)
-    np.testing.assert_allclose(s + k, a, atol=1e-14)
+    assert_close(s, 0.5 * (a + a.T), atol=1e-15)
+    assert_close(k, 0.5 * (a - a.T), atol=1e-15)
+    assert_close(s + k, a, atol=1e-14)
     assert abs(inner(s, k)) < 1e-12
     np.testing.assert_array_equal(s, s.T)
     np.testing.assert_array_equal(k, -k.T)
@@ -95,9 +95,9 @@ def test_commutator_parities(a, b):
 
     s1, s2 = np.asarray(sym(a)), np.asarray(sym(b))
     k1, k2 = np.asarray(skew(a)), np.asarray(skew(b))
-    np.testing.assert_allclose(comm(s1, s2), -comm(s1, s2).T, atol=1e-12)  # [Sym, Sym] in Skew
-    np.testing.assert_allclose(comm(s1, k2), comm(s1, k2).T, atol=1e-12)  # [Sym, Skew] in Sym
-    np.testing.assert_allclose(comm(k1, k2), -comm(k1, k2).T, atol=1e-12)  # [Skew, Skew] in Skew
+    assert_close(comm(s1, s2), -comm(s1, s2).T, atol=1e-12)  # [Sym, Sym] in Skew
+    assert_close(comm(s1, k2), comm(s1, k2).T, atol=1e-12)  # [Sym, Skew] in Sym
+    assert_close(comm(k1, k2), -comm(k1, k2).T, atol=1e-12)  # [Skew, Skew] in Skew
 
 
 # -- Lemma lemma:prelim --------------------------------------------------------------------
@@ -114,36 +114,36 @@ def test_lemma_prelim_1_inner_product_invariance(w, a, b):
 def test_lemma_prelim_2_distance_never_exceeds_2_sqrt_2(r1, r2):
     d = float(frobenius_distance(r1, r2))
     assert d <= SQRT8 + 1e-12
-    np.testing.assert_allclose(d, np.linalg.norm(r1 - r2), rtol=1e-14, atol=1e-15)
+    assert_close(d, np.linalg.norm(r1 - r2), rtol=1e-14, atol=1e-15)
     # ||R1 - R2||^2 = 4 - 4 cos(angle of R1^T R2), angle from SciPy.
     theta = scipy_angle(r1.T @ r2)
-    np.testing.assert_allclose(d**2, 4.0 - 4.0 * np.cos(theta), atol=1e-12)
+    assert_close(d**2, 4.0 - 4.0 * np.cos(theta), atol=1e-12)
 
 
 @given(rotation_vectors(0.0, np.pi))
 def test_lemma_prelim_2_distance_from_identity(w):
     theta = np.linalg.norm(w)
     d = float(frobenius_distance(np.eye(3), scipy_exp(w)))
-    np.testing.assert_allclose(d**2, 4.0 - 4.0 * np.cos(theta), atol=1e-12)
+    assert_close(d**2, 4.0 - 4.0 * np.cos(theta), atol=1e-12)
 
 
 @given(unit_vectors(), rotations())
 def test_lemma_prelim_2_maximum_attained_at_angle_pi(n, r):
     # R and R exp(pi hat n) are as far apart as two rotations can be.
     d = float(frobenius_distance(r, r @ scipy_exp(np.pi * n)))
-    np.testing.assert_allclose(d, SQRT8, rtol=1e-14)
+    assert_close(d, SQRT8, rtol=1e-14)
 
 
 def test_paper_initial_orientation_error_is_maximal():
     # Section on stabilization: ||exp(2pi/3 hat e2) - diag(-1, -1, 1)|| = 2 sqrt 2.
     r0 = np.diag([-1.0, -1.0, 1.0])
     d = float(frobenius_distance(exp(np.array([0.0, 2 * np.pi / 3, 0.0])), r0))
-    np.testing.assert_allclose(d, SQRT8, rtol=1e-14)
+    assert_close(d, SQRT8, rtol=1e-14)
 
 
 @given(vectors(), vectors())
 def test_lemma_prelim_3_hat_inner_product(u, v):
-    np.testing.assert_allclose(
+    assert_close(
         inner(hat(u), hat(v)), 2.0 * np.dot(u, v), atol=1e-12 * (1 + np.dot(u, u) + np.dot(v, v))
     )
 
@@ -151,8 +151,8 @@ def test_lemma_prelim_3_hat_inner_product(u, v):
 @given(vectors(), vectors())
 def test_lemma_prelim_4_hat_bracket_and_cross(u, v):
     hu, hv = np.asarray(hat(u)), np.asarray(hat(v))
-    np.testing.assert_allclose(hu @ hv - hv @ hu, np_hat(np.cross(u, v)), atol=1e-11)
-    np.testing.assert_allclose(hu @ v, np.cross(u, v), atol=1e-12)
+    assert_close(hu @ hv - hv @ hu, np_hat(np.cross(u, v)), atol=1e-11)
+    assert_close(hu @ v, np.cross(u, v), atol=1e-12)
 
 
 def test_hat_matches_the_paper_matrix():
@@ -170,15 +170,15 @@ def test_vee_hat_round_trip(w):
 @given(matrices())
 def test_hat_vee_round_trip_on_skew_and_vee_ignores_sym(a):
     k = a - a.T
-    np.testing.assert_allclose(hat(vee(k)), k, atol=1e-15)
-    np.testing.assert_allclose(vee(a), vee(0.5 * (a - a.T)), atol=1e-15)
-    np.testing.assert_allclose(vee(a + a.T), np.zeros(3), atol=1e-15)
+    assert_close(hat(vee(k)), k, atol=1e-15)
+    assert_close(vee(a), vee(0.5 * (a - a.T)), atol=1e-15)
+    assert_close(vee(a + a.T), np.zeros(3), atol=1e-15)
 
 
 # -- exp / log against SciPy ------------------------------------------------------------------
 @given(vectors(10.0))
 def test_exp_matches_scipy(w):
-    np.testing.assert_allclose(exp(w), scipy_exp(w), atol=1e-14)
+    assert_close(exp(w), scipy_exp(w), atol=1e-14)
 
 
 SMALL = [0.0, 1e-12, 1e-10, 1e-8, 1e-6, 1e-4, 1e-3 * (1 - 1e-9), 1e-3 * (1 + 1e-9), 1e-2]
@@ -190,7 +190,7 @@ BRANCH = [np.arccos(-0.9) * (1 - 1e-9), np.arccos(-0.9) * (1 + 1e-9)]
 @pytest.mark.parametrize("theta", SMALL + BRANCH + NEAR_PI + [np.pi])
 @pytest.mark.parametrize("axis", [AXIS, np.eye(3)[0], np.eye(3)[1], np.eye(3)[2]])
 def test_exp_special_angles(theta, axis):
-    np.testing.assert_allclose(exp(theta * axis), scipy_exp(theta * axis), atol=1e-15)
+    assert_close(exp(theta * axis), scipy_exp(theta * axis), atol=1e-15)
 
 
 @pytest.mark.parametrize("theta", SMALL + BRANCH + NEAR_PI)
@@ -199,9 +199,9 @@ def test_log_special_angles(theta, axis):
     r = scipy_exp(theta * axis)
     ref = Rotation.from_matrix(r).as_rotvec()
     w = np.asarray(log(r))
-    np.testing.assert_allclose(w, ref, atol=1e-13, rtol=1e-12)
-    np.testing.assert_allclose(w, theta * axis, atol=1e-13, rtol=1e-12)
-    np.testing.assert_allclose(angle(r), theta, atol=1e-13, rtol=1e-12)
+    assert_close(w, ref, atol=1e-13, rtol=1e-12)
+    assert_close(w, theta * axis, atol=1e-13, rtol=1e-12)
+    assert_close(angle(r), theta, atol=1e-13, rtol=1e-12)
 
 
 @pytest.mark.parametrize(
@@ -211,37 +211,37 @@ def test_log_special_angles(theta, axis):
 )
 def test_log_at_exactly_pi_returns_w_or_minus_w(r):
     w = np.asarray(log(r))
-    np.testing.assert_allclose(np.linalg.norm(w), np.pi, rtol=1e-14)
+    assert_close(np.linalg.norm(w), np.pi, rtol=1e-14)
     ref = Rotation.from_matrix(r).as_rotvec()
     assert min(np.abs(w - ref).max(), np.abs(w + ref).max()) < 1e-12
-    np.testing.assert_allclose(scipy_exp(w), r, atol=1e-14)
+    assert_close(scipy_exp(w), r, atol=1e-14)
 
 
 @given(rotations())
 def test_log_matches_scipy(r):
-    np.testing.assert_allclose(log(r), Rotation.from_matrix(r).as_rotvec(), atol=1e-12)
+    assert_close(log(r), Rotation.from_matrix(r).as_rotvec(), atol=1e-12)
 
 
 @given(rotation_vectors(0.0, np.pi - 1e-6))
 def test_log_exp_round_trip(w):
-    np.testing.assert_allclose(log(exp(w)), w, atol=1e-12)
+    assert_close(log(exp(w)), w, atol=1e-12)
 
 
 @given(rotations())
 def test_exp_log_round_trip(r):
-    np.testing.assert_allclose(exp(log(r)), r, atol=1e-14)
+    assert_close(exp(log(r)), r, atol=1e-14)
 
 
 @given(rotations(), rotations())
 def test_angle_and_geodesic_distance_match_scipy(r1, r2):
-    np.testing.assert_allclose(angle(r1), scipy_angle(r1), atol=1e-12)
+    assert_close(angle(r1), scipy_angle(r1), atol=1e-12)
     theta = scipy_angle(r1.T @ r2)
-    np.testing.assert_allclose(geodesic_distance(r1, r2), theta, atol=1e-12)
-    np.testing.assert_allclose(geodesic_distance(r2, r1), theta, atol=1e-12)
+    assert_close(geodesic_distance(r1, r2), theta, atol=1e-12)
+    assert_close(geodesic_distance(r2, r1), theta, atol=1e-12)
 
 
 def test_from_axis_angle_normalises_the_axis():
-    np.testing.assert_allclose(
+    assert_close(
         jax.jit(so3.from_axis_angle)(np.array([0.0, 3.0, 0.0]), 0.7),
         scipy_exp([0.0, 0.7, 0.0]),
         atol=1e-15,
@@ -257,15 +257,15 @@ def test_exp_jacobian_finite_and_matches_finite_differences(theta):
     jf = np.asarray(jac_exp(w))
     jr = np.asarray(jacrev_exp(w))
     assert np.all(np.isfinite(jf)) and np.all(np.isfinite(jr))
-    np.testing.assert_allclose(jr, jf, atol=1e-14)
+    assert_close(jr, jf, atol=1e-14)
     # exp is smooth everywhere; central differences with a step of 1e-6 are good to ~1e-10.
-    np.testing.assert_allclose(jf, central_jacobian(exp, w, 1e-6), atol=1e-9)
+    assert_close(jf, central_jacobian(exp, w, 1e-6), atol=1e-9)
 
 
 def test_exp_jacobian_at_zero_is_hat_of_the_basis():
     j = np.asarray(jac_exp(np.zeros(3)))
     for i, e in enumerate(np.eye(3)):
-        np.testing.assert_allclose(j[:, :, i], np_hat(e), atol=1e-15)
+        assert_close(j[:, :, i], np_hat(e), atol=1e-15)
 
 
 @pytest.mark.parametrize("theta", [0.0, 1e-6, 1e-4, 0.8, 2.5, np.pi - 1e-3])
@@ -274,8 +274,8 @@ def test_log_jacobian_finite_and_matches_finite_differences(theta):
     jf = np.asarray(jac_log(r))
     jr = np.asarray(jacrev_log(r))
     assert np.all(np.isfinite(jf)) and np.all(np.isfinite(jr))
-    np.testing.assert_allclose(jr, jf, atol=1e-12)
-    np.testing.assert_allclose(jf, central_jacobian(log, r, 1e-7), atol=1e-6)
+    assert_close(jr, jf, atol=1e-12)
+    assert_close(jf, central_jacobian(log, r, 1e-7), atol=1e-6)
 
 
 @pytest.mark.parametrize("theta", [np.pi - 1e-9, np.pi])
@@ -292,7 +292,7 @@ def test_log_jacobian_at_identity_is_vee():
         for k in range(3):
             e = np.zeros((3, 3))
             e[i, k] = 1.0
-            np.testing.assert_allclose(
+            assert_close(
                 j[:, i, k],
                 0.5 * np.array([e[2, 1] - e[1, 2], e[0, 2] - e[2, 0], e[1, 0] - e[0, 1]]),
                 atol=1e-15,
@@ -304,7 +304,7 @@ def test_angle_derivative_along_so3_is_the_axis(theta):
     # d/dt angle(R exp(t hat v)) at t = 0 is <axis, v> for R = exp(theta hat axis).
     r = scipy_exp(theta * AXIS)
     for v in np.eye(3):
-        np.testing.assert_allclose(jvp_angle(r, r @ np_hat(v)), AXIS @ v, atol=1e-8)
+        assert_close(jvp_angle(r, r @ np_hat(v)), AXIS @ v, atol=1e-8)
 
 
 @pytest.mark.parametrize("theta", [0.0, 1e-6, np.pi - 1e-3, np.pi])
@@ -318,7 +318,7 @@ def test_angle_gradient_matches_finite_differences_where_smooth():
     for theta in (0.8, 2.5, np.pi - 1e-3):
         r = scipy_exp(theta * AXIS) + 1e-2 * np.arange(9.0).reshape(3, 3) / 9
         g = np.asarray(grad_angle(r))
-        np.testing.assert_allclose(g, central_jacobian(angle, r, 1e-7), atol=1e-6)
+        assert_close(g, central_jacobian(angle, r, 1e-7), atol=1e-6)
 
 
 def test_gradient_of_a_composition_at_zero_is_not_nan():
@@ -333,13 +333,13 @@ def test_project_jacobian_at_a_rotation_is_the_tangent_projection(theta):
     j = np.asarray(jac_project(r))
     jr = np.asarray(jacrev_project(r))
     assert np.all(np.isfinite(j)) and np.all(np.isfinite(jr))
-    np.testing.assert_allclose(jr, j, atol=1e-13)
+    assert_close(jr, j, atol=1e-13)
     for i in range(3):
         for k in range(3):
             e = np.zeros((3, 3))
             e[i, k] = 1.0
             m = r.T @ e
-            np.testing.assert_allclose(j[:, :, i, k], r @ (0.5 * (m - m.T)), atol=1e-13)
+            assert_close(j[:, :, i, k], r @ (0.5 * (m - m.T)), atol=1e-13)
 
 
 @given(matrices())
@@ -348,7 +348,7 @@ def test_project_jacobian_matches_finite_differences(a):
     sign = np.sign(np.linalg.det(a))
     # Smooth only where the two smallest signed singular values do not cancel.
     assume(s[2] > 0.1 and (sign > 0 or s[1] - s[2] > 0.1))
-    np.testing.assert_allclose(jac_project(a), central_jacobian(project, a, 1e-6), atol=1e-6)
+    assert_close(jac_project(a), central_jacobian(project, a, 1e-6), atol=1e-6)
 
 
 # -- vmap ----------------------------------------------------------------------------------
@@ -388,14 +388,14 @@ def test_vmap_matches_a_loop(name, batch):
         *(a.reshape(*batch, *a.shape[1:]) for a in args)
     )
     assert batched.shape == (*batch, *looped.shape[1:])
-    np.testing.assert_allclose(np.asarray(batched).reshape(looped.shape), looped, atol=1e-14)
+    assert_close(np.asarray(batched).reshape(looped.shape), looped, atol=1e-14)
 
 
 def test_vmap_of_jacobian_matches_a_loop():
     w = _RNG.normal(size=(4, 3))
     batched = jax.jit(jax.vmap(jax.jacfwd(so3.exp)))(w)
     for i in range(4):
-        np.testing.assert_allclose(batched[i], jac_exp(w[i]), atol=1e-14)
+        assert_close(batched[i], jac_exp(w[i]), atol=1e-14)
 
 
 # -- project -------------------------------------------------------------------------------
@@ -415,9 +415,9 @@ def test_project_is_the_nearest_rotation(a):
     # The nearest rotation is unique only when the signed singular values do not tie.
     assume(s[2] > 1e-3 and (np.linalg.det(a) > 0 or s[1] - s[2] > 1e-3))
     q = np.asarray(project(a))
-    np.testing.assert_allclose(q.T @ q, np.eye(3), atol=1e-13)
-    np.testing.assert_allclose(np.linalg.det(q), 1.0, atol=1e-13)
-    np.testing.assert_allclose(q, scipy_nearest_rotation(a), atol=1e-9)
+    assert_close(q.T @ q, np.eye(3), atol=1e-13)
+    assert_close(np.linalg.det(q), 1.0, atol=1e-13)
+    assert_close(q, scipy_nearest_rotation(a), atol=1e-9)
     # No rotation from a random sample is closer.
     others = Rotation.random(200, rng=np.random.default_rng(0)).as_matrix()
     d = np.linalg.norm(a - q)
@@ -426,8 +426,8 @@ def test_project_is_the_nearest_rotation(a):
 
 @given(rotations())
 def test_project_is_idempotent_on_rotations(r):
-    np.testing.assert_allclose(project(r), r, atol=1e-14)
-    np.testing.assert_allclose(project(project(2.0 * r + 0.1)), project(2.0 * r + 0.1), atol=1e-14)
+    assert_close(project(r), r, atol=1e-14)
+    assert_close(project(project(2.0 * r + 0.1)), project(2.0 * r + 0.1), atol=1e-14)
 
 
 @pytest.mark.parametrize(
@@ -443,15 +443,15 @@ def test_project_is_idempotent_on_rotations(r):
 def test_project_handles_negative_determinant(a):
     assert np.linalg.det(a) < 0
     q = np.asarray(project(a))
-    np.testing.assert_allclose(q.T @ q, np.eye(3), atol=1e-13)
-    np.testing.assert_allclose(np.linalg.det(q), 1.0, atol=1e-13)
+    assert_close(q.T @ q, np.eye(3), atol=1e-13)
+    assert_close(np.linalg.det(q), 1.0, atol=1e-13)
     if np.linalg.svd(a, compute_uv=False)[1] - np.linalg.svd(a, compute_uv=False)[2] > 1e-3:
-        np.testing.assert_allclose(q, scipy_nearest_rotation(a), atol=1e-12)
+        assert_close(q, scipy_nearest_rotation(a), atol=1e-12)
 
 
 def test_project_of_diagonal_negative_matrix_flips_the_weakest_axis():
     # Signed singular values (3, 2, -1): the sign change goes on the weakest axis, e1.
-    np.testing.assert_allclose(project(np.diag([1.0, 2.0, -3.0])), np.diag([-1.0, 1.0, -1.0]))
+    assert_close(project(np.diag([1.0, 2.0, -3.0])), np.diag([-1.0, 1.0, -1.0]))
 
 
 # -- random --------------------------------------------------------------------------------
@@ -468,13 +468,13 @@ def random_draws():
 def test_vmap_random_matches_a_loop(random_draws):
     keys = np.asarray(jax.random.split(jax.random.PRNGKey(RANDOM_SEED), N_RANDOM))
     looped = np.stack([np.asarray(random(keys[i])) for i in range(5)])
-    np.testing.assert_allclose(random_draws[:5], looped, atol=1e-15)
+    assert_close(random_draws[:5], looped, atol=1e-15)
 
 
 def test_random_is_a_rotation(random_draws):
     rtr = np.einsum("nji,njk->nik", random_draws, random_draws)
-    np.testing.assert_allclose(rtr, np.broadcast_to(np.eye(3), rtr.shape), atol=1e-13)
-    np.testing.assert_allclose(np.linalg.det(random_draws), 1.0, atol=1e-13)
+    assert_close(rtr, np.broadcast_to(np.eye(3), rtr.shape), atol=1e-13)
+    assert_close(np.linalg.det(random_draws), 1.0, atol=1e-13)
 
 
 def test_random_angle_has_the_haar_distribution(random_draws):
@@ -494,7 +494,7 @@ def test_random_mean_is_zero_and_entries_have_variance_one_third(random_draws):
     # Every entry has mean 0 and variance 1/3; allow 5 standard errors.
     se = np.sqrt(1.0 / 3.0 / N_RANDOM)
     assert np.all(np.abs(random_draws.mean(axis=0)) < 5 * se)
-    np.testing.assert_allclose((random_draws**2).mean(axis=0), 1.0 / 3.0, atol=0.03)
+    assert_close((random_draws**2).mean(axis=0), 1.0 / 3.0, atol=0.03)
 
 
 def test_random_is_reproducible_and_accepts_int_seeds():
@@ -504,7 +504,7 @@ def test_random_is_reproducible_and_accepts_int_seeds():
     np.testing.assert_array_equal(so3.random(np.int64(7)), a)
     assert np.abs(np.asarray(so3.random(8)) - a).max() > 1e-3
     b = np.asarray(so3.random(jax.random.key(7)))
-    np.testing.assert_allclose(b.T @ b, np.eye(3), atol=1e-14)
+    assert_close(b.T @ b, np.eye(3), atol=1e-14)
 
 
 # -- quaternions (ours wxyz, SciPy's default xyzw) ------------------------------------------
@@ -514,7 +514,7 @@ def test_as_quaternion_matches_scipy(r):
     ref = Rotation.from_matrix(r).as_quat(canonical=True)  # xyzw with w >= 0
     ref_wxyz = np.concatenate([ref[3:], ref[:3]])
     assert q[0] >= 0
-    np.testing.assert_allclose(np.linalg.norm(q), 1.0, atol=1e-14)
+    assert_close(np.linalg.norm(q), 1.0, atol=1e-14)
     # At w = 0 (angle pi) q and -q both have w >= 0.
     assert min(np.abs(q - ref_wxyz).max(), np.abs(q + ref_wxyz).max()) < 1e-12
 
@@ -523,29 +523,29 @@ def test_as_quaternion_matches_scipy(r):
 def test_from_quaternion_matches_scipy(q):
     assume(np.linalg.norm(q) > 1e-3)
     ref = Rotation.from_quat(np.concatenate([q[1:], q[:1]])).as_matrix()  # xyzw order
-    np.testing.assert_allclose(from_quat(q), ref, atol=1e-13)
-    np.testing.assert_allclose(from_quat(3.0 * q), ref, atol=1e-13)  # normalised
+    assert_close(from_quat(q), ref, atol=1e-13)
+    assert_close(from_quat(3.0 * q), ref, atol=1e-13)  # normalised
 
 
 @given(rotations())
 def test_quaternion_round_trip(r):
-    np.testing.assert_allclose(from_quat(as_quat(r)), r, atol=1e-14)
+    assert_close(from_quat(as_quat(r)), r, atol=1e-14)
 
 
 def test_quaternion_convention_is_scalar_first():
     # A quarter turn about z: q = (cos(pi/4), 0, 0, sin(pi/4)) in wxyz.
     q = np.array([np.cos(np.pi / 4), 0.0, 0.0, np.sin(np.pi / 4)])
-    np.testing.assert_allclose(from_quat(q), scipy_exp([0.0, 0.0, np.pi / 2]), atol=1e-15)
-    np.testing.assert_allclose(as_quat(scipy_exp([0.0, 0.0, np.pi / 2])), q, atol=1e-15)
-    np.testing.assert_allclose(as_quat(np.eye(3)), [1.0, 0.0, 0.0, 0.0], atol=1e-15)
+    assert_close(from_quat(q), scipy_exp([0.0, 0.0, np.pi / 2]), atol=1e-15)
+    assert_close(as_quat(scipy_exp([0.0, 0.0, np.pi / 2])), q, atol=1e-15)
+    assert_close(as_quat(np.eye(3)), [1.0, 0.0, 0.0, 0.0], atol=1e-15)
 
 
 # -- validation --------------------------------------------------------------------------
 @given(rotations(), vectors(3.0).map(lambda v: float(v[0])))
 def test_distance_from_so3_of_scaled_rotation(r, c):
     err, det = distance_from_so3(c * r)
-    np.testing.assert_allclose(err, abs(c**2 - 1.0) * np.sqrt(3.0), atol=1e-12)
-    np.testing.assert_allclose(det, c**3, atol=1e-12)
+    assert_close(err, abs(c**2 - 1.0) * np.sqrt(3.0), atol=1e-12)
+    assert_close(det, c**3, atol=1e-12)
 
 
 @settings(max_examples=10)  # not jitted: check needs concrete values
