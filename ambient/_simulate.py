@@ -126,6 +126,11 @@ def simulate(
         )
     if dt is not None and not (np.isfinite(dt) and dt > 0):
         raise ValueError(f"dt must be a positive number or None, got {dt!r}.")
+    for name, tol in (("rtol", rtol), ("atol", atol)):
+        if not (np.isfinite(tol) and tol > 0):
+            raise ValueError(f"{name} must be a positive number, got {tol!r}.")
+    if int(max_steps) != max_steps or max_steps < 1:
+        raise ValueError(f"max_steps must be a positive integer, got {max_steps!r}.")
     solver = diffrax.Tsit5() if solver is None else solver
     stepping = _stepping(solver, dt, rtol, atol)
     # A traced step size: runs that differ only in dt share one compilation.

@@ -45,7 +45,8 @@ def paper_u0(t):
 
 def on_grid(f, ts):
     """``f`` at every time of ``ts``, as one compiled call (op-by-op dispatch is slow)."""
-    return np.asarray(jax.jit(jax.vmap(f))(jnp.asarray(ts)))
+    out = jax.jit(jax.vmap(f))(jnp.asarray(ts))
+    return tuple(map(np.asarray, out)) if isinstance(out, tuple) else np.asarray(out)
 
 
 REF = am.paper_reference()
@@ -161,15 +162,17 @@ def test_constant_reference_spins_steadily_and_checks():
     # R0 exp(t hat w) by SciPy's matrix exponential.
     from scipy.linalg import expm
 
+    rest = am.constant_reference(R0)
     ts = np.array([0.0, 2.0, 5.0])
-    R = on_grid(ref.R, ts)
+    R, Om, u, R_rest, Om_rest = on_grid(
+        lambda t: (ref.R(t), ref.Omega(t), ref.u(t), rest.R(t), rest.Omega(t)), ts
+    )
     for t, Rt in zip(ts, R, strict=True):
         np.testing.assert_allclose(Rt, R0 @ expm(t * hat(w)), atol=1e-13)
-    np.testing.assert_allclose(on_grid(ref.Omega, ts), np.tile(w, (3, 1)))
-    np.testing.assert_allclose(on_grid(ref.u, ts), 0.0)
-    rest = am.constant_reference(R0)
-    np.testing.assert_allclose(on_grid(rest.R, ts), np.tile(R0, (3, 1, 1)), atol=1e-15)
-    np.testing.assert_allclose(on_grid(rest.Omega, ts), 0.0)
+    np.testing.assert_allclose(Om, np.tile(w, (3, 1)))
+    np.testing.assert_allclose(u, 0.0)
+    np.testing.assert_allclose(R_rest, np.tile(R0, (3, 1, 1)), atol=1e-15)
+    np.testing.assert_allclose(Om_rest, 0.0)
 
 
 @pytest.mark.parametrize(

@@ -572,3 +572,33 @@ def test_pid_stabilizer_carries_its_integrator():
     np.testing.assert_allclose(traj.zs, integral, atol=1e-4)
     assert np.abs(traj.zs).max() > 0.1  # the integral is not trivially zero
     assert traj.metrics["err_R"][-1] < 1e-2
+
+
+class Disturbed(am.AbstractController):
+    """``inner``'s input plus a constant disturbance ``d``."""
+
+    inner: am.AbstractController
+    d: jax.Array
+
+    def init_state(self):
+        return self.inner.init_state()
+
+    def __call__(self, t, x, z):
+        return self.inner(t, x, z) + self.d
+
+    def state_rate(self, t, x, z):
+        return self.inner.state_rate(t, x, z)
+
+    def reference(self, t):
+        return self.inner.reference(t)
+
+
+def test_pid_stabilizer_rejects_a_constant_input_disturbance():
+    d = jnp.array([0.5, -0.3, 0.2])
+    law = Disturbed(am.PIDStabilizer(R0_STAB, **PID_GAINS), d)
+    traj = am.simulate(SYS, law, X0_STAB, TS, solver=am.RK4(), dt=0.01)
+    # At rest on R0 the input -K_I z + d must vanish: z -> K_I^{-1} d = d / 4. A PD law
+    # would instead settle at Z_k^vee = K_P^{-1} d, an error of about sqrt(2) |d| / 6 = 0.15.
+    np.testing.assert_allclose(traj.zs[-1], np.asarray(d) / PID_GAINS["K_I"], atol=1e-3)
+    assert traj.metrics["err_R"][-1] < 5e-3  # 1.4e-3, still decaying at rate 1
+    assert traj.metrics["err_Omega"][-1] < 5e-3

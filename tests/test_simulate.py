@@ -107,6 +107,24 @@ def test_rk4_needs_a_step_and_steps_must_be_positive():
             am.simulate(SYS, PD, X0_STAB, TS, solver=am.RK4(), dt=dt)
 
 
+def test_tolerances_and_step_limit_are_checked():
+    for kw, match in (
+        ({"rtol": 0.0}, r"rtol must be a positive number, got 0.0"),
+        ({"atol": -1e-9}, r"atol must be a positive number, got -1e-09"),
+        ({"max_steps": 0}, r"max_steps must be a positive integer, got 0"),
+        ({"max_steps": 10.5}, r"max_steps must be a positive integer, got 10.5"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            am.simulate(SYS, PD, X0_STAB, TS, **kw)
+
+
+def test_torque_free_needs_a_positive_definite_inertia():
+    with pytest.raises(am.GainConditionError, match=r"inertia must be positive definite"):
+        am.TorqueFree(np.diag([1.0, 0.0, 2.0]))
+    with pytest.raises(am.ShapeError, match=r"inertia must have shape \(3, 3\)"):
+        am.TorqueFree(np.eye(2))
+
+
 def test_non_rotation_x0_is_rejected_unless_tol_is_none():
     R = 1.05 * np.array(X0_STAB[:9]).reshape(3, 3)
     x0 = am.pack_state(R, X0_STAB[9:])

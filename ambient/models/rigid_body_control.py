@@ -298,9 +298,9 @@ class TorqueFree(AbstractStaticController):
     R_ref: jax.Array
 
     def __init__(self, inertia=None, R_ref=None):
-        self.inertia = jnp.asarray(
-            np.eye(3) if inertia is None else gain_matrix("inertia", inertia)
-        )
+        inertia = np.eye(3) if inertia is None else gain_matrix("inertia", inertia)
+        check_symmetric_positive_definite("inertia", inertia)
+        self.inertia = jnp.asarray(inertia)
         self.R_ref = so3.check(jnp.eye(3) if R_ref is None else R_ref, 1e-9, name="R_ref")
 
     def control(self, t, x):
