@@ -50,6 +50,11 @@ def _rotations(key, n):
     return jax.vmap(so3.random)(jax.random.split(key, n))
 
 
+@functools.partial(jax.jit, static_argnums=1)
+def _normal(key, shape):
+    return jax.random.normal(key, shape, dtype=jnp.float64)
+
+
 def sample_rotations(key, n: int) -> np.ndarray:
     """``n`` rotations drawn uniformly (Haar measure) on SO(3), shape ``(n, 3, 3)``.
 
@@ -155,7 +160,7 @@ def sample_inertia_near(key, n: int, nominal, spread: float) -> np.ndarray:
     spread = _positive("spread", spread, allow_zero=True)
     w, V = np.linalg.eigh(nominal)
     root = V @ np.diag(np.sqrt(w)) @ V.T
-    g = np.asarray(jax.random.normal(_key(key), (n, 3, 3), dtype=jnp.float64))
+    g = np.asarray(_normal(_key(key), (n, 3, 3)))
     S = spread * (g + np.swapaxes(g, 1, 2)) / np.sqrt(2.0)
     ws, Vs = np.linalg.eigh(S)
     E = np.einsum("nij,nj,nkj->nik", Vs, np.exp(ws), Vs)

@@ -80,8 +80,8 @@ def test_inertia_has_the_sampled_moments_and_random_axes():
 
 def test_inertia_near_nominal_is_spd_and_concentrates():
     nominal = np.diag([1.0, 2.0, 3.0]) + 0.1
-    np.testing.assert_allclose(ambient.sample_inertia_near(0, 3, nominal, 0.0), [nominal] * 3)
-    I = ambient.sample_inertia_near(0, 2000, nominal, 0.05)
+    np.testing.assert_allclose(ambient.sample_inertia_near(0, 8, nominal, 0.0), [nominal] * 8)
+    I = ambient.sample_inertia_near(0, 4000, nominal, 0.05)
     assert np.all(np.linalg.eigvalsh(I) > 0)
     np.testing.assert_allclose(I, np.swapaxes(I, 1, 2), atol=1e-14)
     # log-Euclidean: N^-1/2 I N^-1/2 = expm(spread S), whose log has mean 0, and the
@@ -91,7 +91,7 @@ def test_inertia_near_nominal_is_spd_and_concentrates():
     M = inv_root @ I @ inv_root
     wm, Vm = np.linalg.eigh(M)
     L = np.einsum("nij,nj,nkj->nik", Vm, np.log(wm), Vm) / 0.05
-    assert abs(L[:, 0, 1].mean()) < 4 / np.sqrt(2000)
+    assert abs(L[:, 0, 1].mean()) < 4 / np.sqrt(4000)
     assert L[:, 0, 1].std() == pytest.approx(1.0, rel=0.1)
     assert L[:, 1, 1].std() == pytest.approx(np.sqrt(2.0), rel=0.1)
 
