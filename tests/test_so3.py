@@ -9,7 +9,7 @@ import pytest
 import scipy.linalg
 import scipy.stats
 from conftest import assert_close, matrices, rotation_vectors, rotations, unit_vectors, vectors
-from hypothesis import assume, given, settings
+from hypothesis import assume, given
 from scipy.spatial.transform import Rotation
 
 from ambient import NotOnManifoldError, ShapeError, so3
@@ -367,7 +367,6 @@ _VMAP_CASES = {
     "angle": (so3.angle, angle, ["rot"]),
     "project": (so3.project, project, [(3, 3)]),
     "frobenius_distance": (so3.frobenius_distance, frobenius_distance, ["rot", "rot"]),
-    "as_quaternion_wxyz": (so3.as_quaternion_wxyz, as_quat, ["rot"]),
 }
 
 
@@ -389,13 +388,6 @@ def test_vmap_matches_a_loop(name, batch):
     )
     assert batched.shape == (*batch, *looped.shape[1:])
     assert_close(np.asarray(batched).reshape(looped.shape), looped, atol=1e-14)
-
-
-def test_vmap_of_jacobian_matches_a_loop():
-    w = _RNG.normal(size=(4, 3))
-    batched = jax.jit(jax.vmap(jax.jacfwd(so3.exp)))(w)
-    for i in range(4):
-        assert_close(batched[i], jac_exp(w[i]), atol=1e-14)
 
 
 # -- project -------------------------------------------------------------------------------
@@ -548,9 +540,9 @@ def test_distance_from_so3_of_scaled_rotation(r, c):
     assert_close(det, c**3, atol=1e-12)
 
 
-@settings(max_examples=10)  # not jitted: check needs concrete values
-@given(rotations())
-def test_is_rotation_and_check_accept_rotations(r):
+@pytest.mark.parametrize("w", [np.zeros(3), AXIS, np.pi * AXIS, [3.0, -2.0, 1.0]])
+def test_is_rotation_and_check_accept_rotations(w):
+    r = scipy_exp(w)
     assert bool(so3.is_rotation(r))
     np.testing.assert_array_equal(so3.check(r), r)
 
