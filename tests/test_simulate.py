@@ -199,7 +199,7 @@ def test_tsit5_matches_scipy_dop853(stabilization):
         atol=1e-13,
     )
     assert sol.success
-    np.testing.assert_allclose(stabilization.xs, sol.y.T, atol=1e-7)
+    np.testing.assert_allclose(stabilization.xs, sol.y.T, atol=1e-8)  # measured 1.1e-9
     assert np.abs(stabilization.xs - sol.y.T).max() > 0  # not trivially the same numbers
 
 
