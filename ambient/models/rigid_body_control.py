@@ -234,12 +234,13 @@ class TrackingPD(AbstractStaticController):
     """
 
     ref: RigidBodyReference
-    k_P: float
+    k_P: jax.Array  # 0-d arrays, not floats, so a new gain value reuses the compilation
     K_D: jax.Array
 
     def __init__(self, reference, k_P, K_D):
         self.ref = _as_reference(reference)
-        self.k_P, K_D = _check_kp_kd(k_P, K_D)
+        k_P, K_D = _check_kp_kd(k_P, K_D)
+        self.k_P = jnp.asarray(k_P)
         self.K_D = jnp.asarray(K_D)
 
     def control(self, t, x):
@@ -262,23 +263,24 @@ class TrackingPDCrossTerm(AbstractStaticController):
     """
 
     ref: RigidBodyReference
-    k_P: float
+    k_P: jax.Array  # 0-d arrays, not floats, so a new gain value reuses the compilation
     K_D: jax.Array
-    eps: float
+    eps: jax.Array
 
     def __init__(self, reference, k_P, K_D, eps):
         self.ref = _as_reference(reference)
-        self.k_P, K_D = _check_kp_kd(k_P, K_D)
+        k_P, K_D = _check_kp_kd(k_P, K_D)
         eps = float(eps)
-        bound = tracking_epsilon_bound(self.k_P, K_D)
+        bound = tracking_epsilon_bound(k_P, K_D)
         if not (0 < eps < bound):
             raise GainConditionError(
                 f"eps must satisfy 0 < eps < {bound:.6g} (Theorem delta:4 with k_P = "
-                f"{self.k_P:.6g}, eigenvalues of K_D {format_values(np.linalg.eigvalsh(K_D))}), "
+                f"{k_P:.6g}, eigenvalues of K_D {format_values(np.linalg.eigvalsh(K_D))}), "
                 f"got eps = {eps!r}."
             )
+        self.k_P = jnp.asarray(k_P)
         self.K_D = jnp.asarray(K_D)
-        self.eps = eps
+        self.eps = jnp.asarray(eps)
 
     def control(self, t, x):
         zk, dOm, Om0, u0 = _tracking_errors(self.ref, t, x)
