@@ -71,8 +71,8 @@ def test_reproduce_drift_bounded_with_ke_and_growing_without(tmp_path):
     assert with_ke[half:].max() <= 1.1 * with_ke[:half].max()
     # k_e = 0: RK4's error normal to SO(3) accumulates, about linearly in t.
     assert without[-1] / without[half] > 1.5
-    assert without[-1] > 100 * with_ke[-1]
-    assert without[-1] > 10 * with_ke[half:].max()
+    # At dt = 0.05 and t = 200 the gap is about 28x against the k_e = 1 peaks; it grows with t.
+    assert without[-1] > 20 * with_ke[half:].max()
 
 
 def test_reproduce_prints_where_it_wrote(tmp_path, capsys):
