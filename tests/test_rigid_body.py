@@ -51,6 +51,7 @@ potential_rate = jax.jit(
     lambda b, x, u: jax.jvp(lambda x_: b.potential(x_), (x,), (b.vector_field(x, u),))[1]
 )
 metrics = jax.jit(lambda b, x, r: b.metrics(x, r))
+metrics_gradient = jax.jit(jax.grad(lambda x, r: sum(BODY.metrics(x, r).values())))
 
 
 def np_hat(w) -> np.ndarray:
@@ -309,6 +310,13 @@ def test_metrics_closed_form(R, Omega, R_ref, Omega_ref):
     assert_close(m["err_R"], np.linalg.norm(R - R_ref), rtol=1e-12, atol=1e-14)
     assert_close(m["err_Omega"], np.linalg.norm(Omega - Omega_ref), rtol=1e-12, atol=1e-14)
     assert_close(m["drift"], np.linalg.norm(R.T @ R - np.eye(3)), rtol=1e-12, atol=1e-13)
+
+
+@given(rotations(), vectors())
+def test_metrics_gradient_is_finite_at_zero_error(R, Omega):
+    x = state(R, Omega)
+    g = metrics_gradient(x, x)
+    assert np.all(np.isfinite(g))
 
 
 def test_vmap_vector_field_matches_a_loop():

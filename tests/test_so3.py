@@ -40,6 +40,8 @@ jac_angle = jax.jit(jax.jacfwd(so3.angle))
 grad_angle = jax.jit(jax.grad(so3.angle))
 jvp_angle = jax.jit(lambda r, dr: jax.jvp(so3.angle, (r,), (dr,))[1])
 random = jax.jit(so3.random)
+grad_frobenius = jax.jit(jax.grad(so3.frobenius_distance))
+grad_orthogonality = jax.jit(jax.grad(so3.orthogonality_error))
 
 
 def inner(a, b) -> float:
@@ -326,6 +328,24 @@ def test_gradient_of_a_composition_at_zero_is_not_nan():
     assert np.all(np.isfinite(jax.jit(jax.grad(lambda w: so3.angle(so3.exp(w))))(jnp.zeros(3))))
 
 
+@given(rotations(), matrices())
+def test_distance_gradients_closed_form(r, a):
+    # d||r1 - r2||/dr1 = (r1 - r2)/||r1 - r2||; d||A^T A - I||/dA = 2 A f/||f||, f = A^T A - I.
+    d = a - r
+    assume(np.linalg.norm(d) > 1e-3)
+    assert_close(grad_frobenius(a, r), d / np.linalg.norm(d), atol=1e-12)
+    f = a.T @ a - np.eye(3)
+    assume(np.linalg.norm(f) > 1e-3)
+    assert_close(grad_orthogonality(a), 2 * a @ f / np.linalg.norm(f), atol=1e-10)
+
+
+@given(rotations())
+def test_distance_gradients_finite_at_zero_distance(r):
+    # Zero distance (r1 == r2, or a rotation for the drift) is where a plain sqrt gives NaN.
+    assert np.all(np.isfinite(grad_frobenius(r, r)))
+    assert np.all(np.isfinite(grad_orthogonality(r)))
+
+
 @pytest.mark.parametrize("theta", [0.0, 0.8, np.pi - 1e-3, np.pi])
 def test_project_jacobian_at_a_rotation_is_the_tangent_projection(theta):
     # At a rotation R the derivative of the nearest-rotation map is dA -> R skew(R^T dA).
@@ -568,6 +588,10 @@ def test_check_rejects_nan():
     with pytest.raises(NotOnManifoldError, match=r"= nan"):
         so3.check(a, name="R_ref")
     assert not bool(so3.is_rotation(a))
+    # NaN must propagate (a drift metric of 0 would hide a blown-up state).
+    assert np.isnan(float(distance_from_so3(a)[0]))
+    assert np.isnan(float(frobenius_distance(a, np.eye(3))))
+    assert np.all(np.isnan(log(a)))
 
 
 def test_check_tolerance_and_name():

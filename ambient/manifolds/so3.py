@@ -31,10 +31,10 @@ _NEAR_PI_COS = -0.9
 
 
 def _safe_norm(v):
-    # The plain norm has a NaN gradient at 0; this one has gradient 0 there.
+    # The plain norm has a NaN gradient at 0; this one has gradient 0 there. NaN stays NaN.
     n2 = jnp.dot(v, v)
-    pos = n2 > 0
-    return jnp.where(pos, jnp.sqrt(jnp.where(pos, n2, 1.0)), 0.0)
+    zero = n2 == 0
+    return jnp.where(zero, 0.0, jnp.sqrt(jnp.where(zero, 1.0, n2)))
 
 
 def _vec3(name, w):
@@ -160,18 +160,22 @@ def geodesic_distance(r1, r2) -> jax.Array:
 
 
 def frobenius_distance(r1, r2) -> jax.Array:
-    """Frobenius norm ``||r1 - r2||``; at most ``2 sqrt(2)`` on SO(3) (Lemma ``lemma:prelim``)."""
+    """Frobenius norm ``||r1 - r2||``; at most ``2 sqrt(2)`` on SO(3) (Lemma ``lemma:prelim``).
+
+    Its gradient at ``r1 == r2`` is 0 rather than NaN.
+    """
     r1 = _mat3("r1", r1)
     r2 = _mat3("r2", r2)
-    d = (r1 - r2).ravel()
-    return jnp.sqrt(jnp.dot(d, d))
+    return _safe_norm((r1 - r2).ravel())
 
 
 def orthogonality_error(a) -> jax.Array:
-    """``||a^T a - I||`` (Frobenius): zero exactly on the orthogonal group O(3)."""
+    """``||a^T a - I||`` (Frobenius): zero exactly on the orthogonal group O(3).
+
+    Its gradient on O(3) is 0 rather than NaN.
+    """
     a = _mat3("a", a)
-    d = (a.T @ a - jnp.eye(3, dtype=a.dtype)).ravel()
-    return jnp.sqrt(jnp.dot(d, d))
+    return _safe_norm((a.T @ a - jnp.eye(3, dtype=a.dtype)).ravel())
 
 
 def project(a) -> jax.Array:

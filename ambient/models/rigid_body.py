@@ -39,6 +39,13 @@ def unpack_state(x) -> tuple[jax.Array, jax.Array]:
     return x[:9].reshape(3, 3), x[9:]
 
 
+def _norm(v) -> jax.Array:
+    # jnp.linalg.norm has a NaN gradient at 0, i.e. exactly on the reference; this has 0.
+    n2 = jnp.dot(v, v)
+    zero = n2 == 0
+    return jnp.where(zero, 0.0, jnp.sqrt(jnp.where(zero, 1.0, n2)))
+
+
 class RigidBody(AbstractSystem):
     """The rigid body with computed-torque input and the constraint-attracting term.
 
@@ -60,7 +67,7 @@ class RigidBody(AbstractSystem):
     """
 
     inertia: jax.Array
-    k_e: float
+    k_e: jax.Array  # a 0-d array, not a float, so a new k_e reuses the compilation
     state_dim: int = eqx.field(static=True)
     input_dim: int = eqx.field(static=True)
 
@@ -72,7 +79,7 @@ class RigidBody(AbstractSystem):
         if not np.isfinite(k_e) or k_e < 0:
             raise ValueError(f"k_e must be a finite number >= 0, got {k_e!r}.")
         self.inertia = jnp.asarray(inertia)
-        self.k_e = k_e
+        self.k_e = jnp.asarray(k_e)
         self.state_dim, self.input_dim = 12, 3
 
     # -- the constraint  f(R, Omega) = R^T R - I  and  V = k_e/4 ||f||^2 ------------------
@@ -138,11 +145,11 @@ class RigidBody(AbstractSystem):
 
     def metrics(self, x, x_ref) -> dict[str, jax.Array]:
         """``err_R = ||R - R_ref||``, ``err_Omega = ||Omega - Omega_ref||`` and the drift
-        ``||R^T R - I||`` (all Frobenius)."""
+        ``||R^T R - I||`` (all Frobenius; their gradients at zero error are 0, not NaN)."""
         R, Omega = unpack_state(x)
         R_ref, Omega_ref = unpack_state(x_ref)
         return {
             "err_R": so3.frobenius_distance(R, R_ref),
-            "err_Omega": jnp.linalg.norm(Omega - Omega_ref),
+            "err_Omega": _norm(Omega - Omega_ref),
             "drift": so3.orthogonality_error(R),
         }
