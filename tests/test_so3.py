@@ -224,6 +224,18 @@ def test_log_matches_scipy(r):
     assert_close(log(r), Rotation.from_matrix(r).as_rotvec(), atol=1e-12)
 
 
+@given(rotation_vectors(np.pi - 1e-3, np.pi - 1e-12))
+def test_log_near_pi_random_axes(w):
+    r = scipy_exp(w)
+    assert_close(log(r), w, atol=1e-13)
+    assert_close(log(r), Rotation.from_matrix(r).as_rotvec(), atol=1e-13)
+
+
+@given(rotation_vectors(0.0, 2e-3))
+def test_log_near_zero_random_axes(w):
+    assert_close(log(scipy_exp(w)), w, atol=1e-16)
+
+
 @given(rotation_vectors(0.0, np.pi - 1e-6))
 def test_log_exp_round_trip(w):
     assert_close(log(exp(w)), w, atol=1e-12)
