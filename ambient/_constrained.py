@@ -38,7 +38,7 @@ def _output_shape(name: str, fn, *args) -> tuple[int, ...]:
     return tuple(out.shape)
 
 
-def _constraint_weight(S, q: int) -> tuple[np.ndarray, float | None]:
+def _constraint_weight(S, q: int) -> np.ndarray:
     arr = np.asarray(S, dtype=np.float64)
     if arr.ndim == 0:
         gain = float(arr)
@@ -47,10 +47,10 @@ def _constraint_weight(S, q: int) -> tuple[np.ndarray, float | None]:
                 f"S given as a scalar gain must be finite and >= 0 (it means gain * I), "
                 f"got {gain!r}."
             )
-        return gain * np.eye(q), gain
+        return gain * np.eye(q)
     arr = concrete_matrix("S", arr, (q, q))
     check_symmetric_positive_definite("S", arr)
-    return arr, None
+    return arr
 
 
 class ConstrainedSystem(AbstractSystem):
@@ -75,7 +75,6 @@ class ConstrainedSystem(AbstractSystem):
     dynamics: Callable
     constraint: Callable
     S: jax.Array
-    gain: float | None = eqx.field(static=True)
     state_dim: int = eqx.field(static=True)
     input_dim: int = eqx.field(static=True)
     constraint_dim: int = eqx.field(static=True)
@@ -109,7 +108,7 @@ class ConstrainedSystem(AbstractSystem):
                 f"got shape {shape_str(fshape)}."
             )
         q = fshape[0]
-        S_arr, gain = _constraint_weight(S, q)
+        S_arr = _constraint_weight(S, q)
         if manifold_dim is None:
             manifold_dim = n - q
         if not 0 <= manifold_dim < n or n - manifold_dim > q:
@@ -120,7 +119,6 @@ class ConstrainedSystem(AbstractSystem):
         self.dynamics = dynamics
         self.constraint = constraint
         self.S = jnp.asarray(S_arr)
-        self.gain = gain
         self.state_dim = n
         self.input_dim = m
         self.constraint_dim = q

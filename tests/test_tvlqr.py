@@ -67,11 +67,11 @@ def test_tvlqr_tracks_the_paper_reference(body):
     # Theorem Khalil: near the reference the nonlinear error follows the linear
     # time-varying closed loop d(dx)/dt = A(t) dx - B K(t) dx. Integrate that from t = 4
     # with the closed-form (rigid:tilde:ell) and compare.
-    K, R0, Om0 = gain, jax.jit(ref.R), jax.jit(ref.Omega)
+    along = jax.jit(lambda t: (gain(t), ref.R(t), ref.Omega(t)))  # one dispatch per step
 
     def linear_rhs(t, dx):
-        du = -np.asarray(K(t)) @ dx
-        return rigid_tilde_ell(np.asarray(R0(t)), np.asarray(Om0(t)), dx, du, k_e)
+        K, R0, Om0 = (np.asarray(a) for a in along(t))
+        return rigid_tilde_ell(R0, Om0, dx, -K @ dx, k_e)
 
     i5 = int(np.searchsorted(ts, 5.0))
     dx5 = traj.xs[i5] - traj.x_refs[i5]

@@ -8,6 +8,7 @@ the pivot (shape ``(3,)``); its component along ``q`` does nothing.
 
 from __future__ import annotations
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 
@@ -30,6 +31,22 @@ def pendulum_constraint(x) -> jax.Array:
     """``f(q, dq) = (|q|^2 - 1, q . dq)``, shape ``(2,)``; ``TS^2 = f^-1(0)``."""
     q, dq = x[:3], x[3:]
     return jnp.array([q @ q - 1.0, q @ dq])
+
+
+class _PendulumDynamics(eqx.Module):
+    # A module, not a closure, so that pendulums with other parameters or gains reuse the
+    # compiled simulation (its parameters are traced arrays).
+    g: jax.Array
+    l: jax.Array
+    m: jax.Array
+
+    def __call__(self, x, tau):
+        q, dq = x[:3], x[3:]
+        qq = q @ q
+        gravity_acc = -(self.g / self.l) * jnp.array([0.0, 0.0, 1.0])
+        tangential = gravity_acc - (q @ gravity_acc) / qq * q
+        ddq = -(dq @ dq) / qq * q + tangential + jnp.cross(tau, q) / (self.m * self.l**2)
+        return jnp.concatenate([dq, ddq])
 
 
 def spherical_pendulum(
@@ -56,14 +73,5 @@ def spherical_pendulum(
         raise GainConditionError(
             f"gravity must be >= 0 and length, mass > 0; got {g!r}, {l!r}, {m!r}."
         )
-    e3 = jnp.array([0.0, 0.0, 1.0])
-
-    def dynamics(x, tau):
-        q, dq = x[:3], x[3:]
-        qq = q @ q
-        gravity_acc = -(g / l) * e3
-        tangential = gravity_acc - (q @ gravity_acc) / qq * q
-        ddq = -(dq @ dq) / qq * q + tangential + jnp.cross(tau, q) / (m * l**2)
-        return jnp.concatenate([dq, ddq])
-
+    dynamics = _PendulumDynamics(jnp.asarray(g), jnp.asarray(l), jnp.asarray(m))
     return ConstrainedSystem(dynamics, 6, 3, pendulum_constraint, gain, manifold_dim=4)
