@@ -70,11 +70,17 @@ def test_eigenvalues_and_controllability(random_points):
 
 
 def test_constrained_system_gives_the_same_linearization(random_points):
-    from test_constrained import rigid_constrained
+    def X(x, u):
+        R, Om = x[:9].reshape(3, 3), x[9:]
+        return jnp.concatenate([(R @ ambient.so3.hat(Om)).reshape(9), u])
+
+    def f(x):
+        R = x[:9].reshape(3, 3)
+        return (R.T @ R - jnp.eye(3)).reshape(9)
 
     R0, k_e = random_points[0]
     x0 = state(R0, np.zeros(3))
-    a = ambient.linearize(rigid_constrained(k_e), x0)
+    a = ambient.linearize(ambient.ConstrainedSystem(X, 12, 3, f, k_e / 2, manifold_dim=6), x0)
     b = ambient.linearize(ambient.RigidBody(k_e=k_e), x0)
     assert np.max(np.abs(a.A - b.A)) < 1e-13
     np.testing.assert_allclose(a.constraint_jacobian, b.constraint_jacobian, atol=1e-14)

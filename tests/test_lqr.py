@@ -57,6 +57,19 @@ def test_not_normal_modes_get_no_constraint_hint():
     assert "k_e" not in str(info.value) and "normal" not in str(info.value)
 
 
+def test_constraint_hint_only_for_modes_normal_to_M():
+    # The unstable uncontrollable mode is e1 (eigenvalue 0.5); M is normal to J_f^T.
+    A, B = np.diag([0.5, -1.0]), np.array([[0.0], [1.0]])
+    normal = ambient.LinearSystem(A, B, constraint_jacobian=[[1.0, 0.0]], gain_name="k")
+    tangent = ambient.LinearSystem(A, B, constraint_jacobian=[[0.0, 1.0]], gain_name="k")
+    assert normal.modes_normal_to_manifold() and not tangent.modes_normal_to_manifold()
+    with pytest.raises(ambient.NotStabilizableError, match=r"\[0\.5\].*\(k > 0\)"):
+        ambient.lqr(normal, np.eye(2), 1.0)
+    with pytest.raises(ambient.NotStabilizableError, match=r"\[0\.5\] \(controllable") as info:
+        ambient.lqr(tangent, np.eye(2), 1.0)
+    assert "k > 0" not in str(info.value)
+
+
 def test_lqr_k_e_one_matches_python_control_and_closed_form(lin1):
     K = ambient.lqr(lin1, Q, np.eye(3))
     assert K.shape == (3, 12)
