@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Sequence
+from typing import Any
 
 import diffrax
 import equinox as eqx
@@ -47,14 +48,85 @@ class BatchSpec(eqx.Module):
     threshold: jax.Array  # traced too
     converge_on: tuple[str, ...] = eqx.field(static=True)
     history: bool = eqx.field(static=True)
+    # With these, the array fields of system / controller carry one row per trajectory.
+    system_batched: bool = eqx.field(static=True, default=False)
+    controller_batched: bool = eqx.field(static=True, default=False)
+
+    def rows(self, lo: int, hi: int, size: int) -> BatchSpec:
+        """The spec of trajectories ``lo:hi``, padded to ``size`` rows by repeating the last
+        (the spec itself when nothing is batched)."""
+        if not (self.system_batched or self.controller_batched):
+            return self
+
+        def take(a):
+            block = a[lo:hi]
+            if hi - lo < size:
+                block = jnp.concatenate([block, jnp.repeat(block[-1:], size - (hi - lo), 0)])
+            return block
+
+        out = self
+        for name in ("system", "controller"):
+            if getattr(self, f"{name}_batched"):
+                dyn, static = eqx.partition(getattr(self, name), eqx.is_array)
+                part = eqx.combine(jax.tree_util.tree_map(take, dyn), static)
+                out = eqx.tree_at(_field(name), out, part)
+        return out
 
 
-def _summarize(spec: BatchSpec, x0):
+def _field(name: str):
+    def where(spec):
+        return getattr(spec, name)
+
+    return where
+
+
+def stack_modules(objs: Sequence, name: str):
+    """Stack ``N`` modules of one kind into one whose array fields have a leading axis ``N``.
+
+    Only array fields may differ; everything else (floats, functions, static fields) must be
+    the same in every module, else ``ValueError`` naming the first one that differs.
+    """
+    objs = list(objs)
+    if not objs:
+        raise ValueError(f"{name} must not be empty.")
+    dyn0, static0 = eqx.partition(objs[0], eqx.is_array)
+    leaves0 = jax.tree_util.tree_leaves(static0)
+    shapes0 = [a.shape for a in jax.tree_util.tree_leaves(dyn0)]
+    dyns = []
+    for i, obj in enumerate(objs):
+        dyn, static = eqx.partition(obj, eqx.is_array)
+        leaves = jax.tree_util.tree_leaves(static)
+        same = (
+            type(obj) is type(objs[0])
+            and _equal(jax.tree_util.tree_structure(static), jax.tree_util.tree_structure(static0))
+            and len(leaves) == len(leaves0)
+            and all(a is b or _equal(a, b) for a, b in zip(leaves, leaves0, strict=True))
+            and [a.shape for a in jax.tree_util.tree_leaves(dyn)] == shapes0
+        )
+        if not same:
+            raise ValueError(
+                f"{name}[{i}] differs from {name}[0] in more than the values of its array "
+                f"fields ({type(obj).__name__} vs {type(objs[0]).__name__}); a batch of "
+                "modules may differ only in arrays of equal shapes."
+            )
+        dyns.append(dyn)
+    stacked = jax.tree_util.tree_map(lambda *a: jnp.stack(a), *dyns)
+    return eqx.combine(stacked, static0)
+
+
+def _equal(a: Any, b: Any) -> bool:
+    try:
+        return bool(a == b)
+    except Exception:
+        return False
+
+
+def _summarize(spec: BatchSpec, system, controller, x0):
     """Run one trajectory and reduce it; written for one ``x0`` of shape ``(n,)``."""
     ts = spec.ts
     xs, _, _, ok = solve_closed_loop(
-        spec.system,
-        spec.controller,
+        system,
+        controller,
         x0,
         ts,
         spec.solver,
@@ -62,8 +134,8 @@ def _summarize(spec: BatchSpec, x0):
         spec.dt0,
         spec.max_steps,
     )
-    x_refs, _ = jax.vmap(spec.controller.reference)(ts)
-    metrics = jax.vmap(spec.system.metrics)(xs, x_refs)
+    x_refs, _ = jax.vmap(controller.reference)(ts)
+    metrics = jax.vmap(system.metrics)(xs, x_refs)
     err = jnp.max(jnp.stack([metrics[k] for k in spec.converge_on]), axis=0)  # (T,)
     # NaN compares False, so a non-finite error never counts as below the threshold.
     below = err <= spec.threshold
@@ -73,7 +145,7 @@ def _summarize(spec: BatchSpec, x0):
     status = jnp.where(~ok, DIVERGED, jnp.where(below[-1], CONVERGED, NOT_CONVERGED))
     t_converged = jnp.where(status == CONVERGED, ts[jnp.argmax(stays)], jnp.nan)
     t_diverged = jnp.where(jnp.all(finite), jnp.nan, ts[jnp.argmin(finite)])
-    if isinstance(spec.system, RigidBody):
+    if isinstance(system, RigidBody):
         R_ref0 = x_refs[0, :9].reshape(3, 3)
         R_init = x0[:9].reshape(3, 3)
         initial_angle = so3.angle(R_ref0.T @ R_init)
@@ -98,7 +170,15 @@ def _summarize(spec: BatchSpec, x0):
 
 @eqx.filter_jit
 def _solve_chunk_jit(spec: BatchSpec, x0s):
-    return jax.vmap(_summarize, in_axes=(None, 0))(spec, x0s)
+    def one(system, controller, x0):
+        return _summarize(spec, system, controller, x0)
+
+    axes = (
+        eqx.if_array(0) if spec.system_batched else None,
+        eqx.if_array(0) if spec.controller_batched else None,
+        0,
+    )
+    return eqx.filter_vmap(one, in_axes=axes)(spec.system, spec.controller, x0s)
 
 
 def solve_chunk(spec: BatchSpec, x0s) -> dict[str, np.ndarray]:

@@ -19,12 +19,13 @@ from pathlib import Path
 from typing import Any
 
 import diffrax
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 from tqdm.auto import tqdm
 
-from ._batch import BatchResult, BatchSpec, solve_chunk
+from ._batch import BatchResult, BatchSpec, solve_chunk, stack_modules
 from ._controller import AbstractController
 from ._errors import NotOnManifoldError, ShapeError, SweepMismatchError
 from ._simulate import _stepping
@@ -36,8 +37,8 @@ _FORMAT = "ambient-sweep/1"
 
 
 def simulate_batch(
-    system: AbstractSystem,
-    controller: AbstractController,
+    system: AbstractSystem | Sequence[AbstractSystem],
+    controller: AbstractController | Sequence[AbstractController],
     x0s,
     ts,
     *,
@@ -65,7 +66,9 @@ def simulate_batch(
 
     **Arguments:**
 
-    - ``system``, ``controller``: as for :func:`ambient.simulate`.
+    - ``system``, ``controller``: as for :func:`ambient.simulate`; or either one a sequence
+      of ``N`` of them, one per trajectory (drawn parameters such as inertias or gains),
+      that differ only in the values of their array fields.
     - ``x0s``: initial states, shape ``(N, n)``.
     - ``ts``: save times, shape ``(T,)``, strictly increasing, ``T >= 2``. Convergence and
       divergence times are resolved on this grid, so a coarse grid (say 101 points) with a
@@ -97,7 +100,18 @@ def simulate_batch(
     :class:`~ambient.NotOnManifoldError`, ``ValueError`` on bad input;
     :class:`~ambient.SweepMismatchError` when ``directory`` holds a different sweep.
     """
-    x0s = _check_x0s(system, x0s, manifold_tol)
+    systems, n_systems = _one_or_many(system, AbstractSystem, "system")
+    controllers, n_controllers = _one_or_many(controller, AbstractController, "controller")
+    system_batched, controller_batched = n_systems > 0, n_controllers > 0
+    first_system = _first(systems, system_batched)
+    first_controller = _first(controllers, controller_batched)
+    x0s = _check_x0s(first_system, x0s, manifold_tol)
+    for name, count in (("system", n_systems), ("controller", n_controllers)):
+        if count and count != x0s.shape[0]:
+            raise ShapeError(
+                f"{name} is a sequence of {count} but x0s has {x0s.shape[0]} rows; give one "
+                "per trajectory."
+            )
     ts = _check_ts(ts)
     if dt is not None and not (np.isfinite(dt) and dt > 0):
         raise ValueError(f"dt must be a positive number or None, got {dt!r}.")
@@ -105,15 +119,15 @@ def simulate_batch(
         raise ValueError(f"chunk_size must be a positive integer, got {chunk_size!r}.")
     if not (np.isfinite(threshold) and threshold > 0):
         raise ValueError(f"threshold must be a positive number, got {threshold!r}.")
-    names = list(system.metrics(x0s[0], controller.reference(ts[0])[0]))
+    names = list(first_system.metrics(x0s[0], first_controller.reference(ts[0])[0]))
     converge_on = tuple(names if converge_on is None else converge_on)
     unknown = [c for c in converge_on if c not in names]
     if unknown or not converge_on:
         raise ValueError(f"converge_on must name metrics among {names}, got {list(converge_on)}.")
     solver = diffrax.Tsit5() if solver is None else solver
     spec = BatchSpec(
-        system=system,
-        controller=controller,
+        system=systems,
+        controller=controllers,
         ts=ts,
         solver=solver,
         stepsize_controller=_stepping(solver, dt, rtol, atol),
@@ -122,6 +136,8 @@ def simulate_batch(
         threshold=jnp.asarray(threshold, dtype=jnp.float64),
         converge_on=converge_on,
         history=bool(history),
+        system_batched=system_batched,
+        controller_batched=controller_batched,
     )
     n = x0s.shape[0]
     size = int(min(chunk_size, n))
@@ -144,12 +160,12 @@ def simulate_batch(
             "converge_on": list(converge_on),
             "history": bool(history),
             "manifold_tol": manifold_tol,
-            "system": type(system).__name__,
-            "controller": type(controller).__name__,
+            "system": type(first_system).__name__,
+            "controller": type(first_controller).__name__,
             "fingerprint": {
                 "x0s": _digest(x0s),
-                "system": fingerprint(system),
-                "controller": fingerprint(controller),
+                "system": fingerprint(systems),
+                "controller": fingerprint(controllers),
             },
             "metadata": dict(metadata or {}),
         }
@@ -190,9 +206,9 @@ def simulate_batch(
     try:
         if client is None:
             for i in todo:
-                finish(i, solve_chunk(spec, padded(i)))
+                finish(i, solve_chunk(spec.rows(*bounds[i], size), padded(i)))
         else:
-            _run_dask(client, spec, todo, padded, finish)
+            _run_dask(client, [spec.rows(*bounds[i], size) for i in todo], todo, padded, finish)
     finally:
         bar.close()
     return BatchResult.from_chunks(
@@ -200,7 +216,7 @@ def simulate_batch(
     )
 
 
-def _run_dask(client, spec, todo, padded, finish):
+def _run_dask(client, specs, todo, padded, finish):
     try:
         from dask.distributed import Client, as_completed
     except ImportError as e:  # pragma: no cover - depends on the environment
@@ -212,8 +228,12 @@ def _run_dask(client, spec, todo, padded, finish):
         client = Client(client)
     futures = []
     try:
-        spec_future = client.scatter(spec, broadcast=True)
-        futures = [client.submit(solve_chunk, spec_future, padded(i), pure=False) for i in todo]
+        if all(s is specs[0] for s in specs):  # nothing batched: ship the spec once
+            specs = [client.scatter(specs[0], broadcast=True)] * len(specs) if specs else []
+        futures = [
+            client.submit(solve_chunk, spec, padded(i), pure=False)
+            for spec, i in zip(specs, todo, strict=True)
+        ]
         index = {f.key: i for f, i in zip(futures, todo, strict=True)}
         for future in as_completed(futures):
             finish(index[future.key], future.result())
@@ -369,6 +389,25 @@ def _check_ts(ts) -> jax.Array:
     if not bool(jnp.all(jnp.diff(ts) > 0)):
         raise ValueError("ts must be strictly increasing.")
     return ts
+
+
+def _one_or_many(obj, kind: type, name: str) -> tuple[Any, int]:
+    """``(obj, 0)`` for one module; ``(stacked, N)`` for a sequence of ``N``."""
+    if isinstance(obj, kind):
+        return obj, 0
+    if isinstance(obj, Sequence) and obj and all(isinstance(o, kind) for o in obj):
+        return stack_modules(obj, name), len(obj)
+    raise TypeError(
+        f"{name} must be an {kind.__name__} or a non-empty sequence of them, got "
+        f"{type(obj).__name__}."
+    )
+
+
+def _first(obj, batched: bool):
+    if not batched:
+        return obj
+    dyn, static = eqx.partition(obj, eqx.is_array)
+    return eqx.combine(jax.tree_util.tree_map(lambda a: a[0], dyn), static)
 
 
 def _check_x0s(system: AbstractSystem, x0s, tol: float | None) -> np.ndarray:

@@ -281,17 +281,20 @@ def test_report_plot_shows_every_trajectory():
     plt.close(fig)
 
 
+def _turn(x, u):
+    return u[0] * jnp.array([-x[1], x[0]])
+
+
+def _circle(x):
+    return jnp.array([x @ x - 1.0])
+
+
 def test_any_system_batches_and_matches_a_closed_form():
     # A point on the unit circle in R^2, turned by u: dx/dt = u J x, with f(x) = |x|^2 - 1.
     # Feedback u = -2 x_2 = -2 sin(theta) gives d(theta)/dt = -2 sin(theta), whose solution
     # is tan(theta/2) = tan(theta0/2) exp(-2 t); the error |x - (1, 0)| = 2 |sin(theta/2)|
     # decreases monotonically.
-    system = ambient.ConstrainedSystem(
-        lambda x, u: u[0] * jnp.array([-x[1], x[0]]),
-        2,
-        1,
-        lambda x: jnp.array([x @ x - 1.0]),
-    )
+    system = ambient.ConstrainedSystem(_turn, 2, 1, _circle)
     controller = ambient.StateFeedback(np.array([[0.0, 2.0]]), np.array([1.0, 0.0]))
     theta0 = np.linspace(-3.0, 3.0, 8)
     x0s = np.stack([np.cos(theta0), np.sin(theta0)], axis=1)
@@ -308,3 +311,41 @@ def test_any_system_batches_and_matches_a_closed_form():
     for i in np.flatnonzero(converged):
         assert result.t_converged[i] == TS[np.argmax(err[i] <= 0.05)]
     assert np.all(np.isnan(result.initial_angle))  # only the rigid body has one
+
+
+def test_per_trajectory_systems_and_controllers():
+    # The circle again, with a weight S_i and a gain k_i per trajectory. Rows 0-3 start on
+    # the x axis off the circle, where u = -k x_2 = 0 and only the constraint term acts:
+    # f = |x|^2 - 1 obeys df/dt = -4 S f (1 + f), so f / (1 + f) = f0 / (1 + f0) exp(-4 S t).
+    # Rows 4-7 start on the circle, where f stays 0 and tan(theta/2) decays as exp(-k t).
+    S = np.array([0.5, 1.0, 2.0, 0.25, 1.0, 3.0, 0.1, 1.0])
+    k = np.array([1.0, 2.0, 3.0, 4.0, 0.5, 1.0, 2.0, 3.0])
+    systems = [ambient.ConstrainedSystem(_turn, 2, 1, _circle, S=[[s]]) for s in S]
+    controllers = [ambient.StateFeedback(np.array([[0.0, ki]]), np.array([1.0, 0.0])) for ki in k]
+    r0 = np.array([1.5, 0.7, 1.2, 2.0])
+    theta0 = np.array([2.5, -1.0, 0.5, -2.0])
+    x0s = np.concatenate(
+        [np.stack([r0, 0 * r0], 1), np.stack([np.cos(theta0), np.sin(theta0)], 1)]
+    )
+    result = ambient.simulate_batch(
+        systems, controllers, x0s, TS, manifold_tol=None, converge_on=["err"], **_kwargs()
+    )
+    f0 = r0**2 - 1
+    g = f0 / (1 + f0) * np.exp(-4 * S[:4] * TS[-1])
+    np.testing.assert_allclose(
+        result.final_metrics["drift"][:4], np.abs(g / (1 - g)), rtol=1e-6, atol=1e-13
+    )
+    np.testing.assert_array_equal(result.x_final[:4, 1], 0.0)
+    theta = 2 * np.arctan(np.tan(theta0 / 2) * np.exp(-k[4:] * TS[-1]))
+    np.testing.assert_allclose(result.x_final[4:, 0], np.cos(theta), atol=1e-8)
+    np.testing.assert_allclose(result.x_final[4:, 1], np.sin(theta), atol=1e-8)
+    # Only array fields may differ, and there must be one per trajectory.
+    with pytest.raises(ambient.ShapeError, match="system is a sequence of 7 but x0s has 8"):
+        ambient.simulate_batch(
+            systems[:7], controllers[0], x0s, TS, manifold_tol=None, **_kwargs()
+        )
+    mixed = systems[:7] + [ambient.ConstrainedSystem(_turn, 2, 1, lambda x: _circle(x))]
+    with pytest.raises(ValueError, match=r"system\[7\] differs from system\[0\]"):
+        ambient.simulate_batch(mixed, controllers[0], x0s, TS, manifold_tol=None, **_kwargs())
+    with pytest.raises(TypeError, match="controller must be an AbstractController or a"):
+        ambient.simulate_batch(systems[0], [1, 2], x0s, TS, manifold_tol=None, **_kwargs())
