@@ -2,7 +2,11 @@
 
 import json
 import re
+import signal
+import subprocess
+import sys
 import textwrap
+from pathlib import Path
 
 import jax.numpy as jnp
 import numpy as np
@@ -77,6 +81,33 @@ def test_interrupted_sweep_resumes_without_recomputing(tmp_path, reference):
     _assert_same(_run(directory=out, on_chunk=lambda i, n: computed.append(i)), reference)
     assert computed == []
     assert not list(out.glob(".*"))  # no temporary files left behind
+
+
+@pytest.mark.skipif(not hasattr(signal, "SIGKILL"), reason="needs POSIX signals")
+def test_sweep_killed_hard_keeps_its_chunks_and_resumes(tmp_path, reference):
+    out = tmp_path / "sweep"
+    # A separate process that SIGKILLs itself once chunk 1 is stored: no cleanup code runs.
+    script = textwrap.dedent(
+        f"""
+        import os, signal, sys
+        sys.path.insert(0, {str(Path(__file__).parent)!r})
+        from test_sweep import _run
+
+        def kill(i, n):
+            if i == 1:
+                os.kill(os.getpid(), signal.SIGKILL)
+
+        _run(directory={str(out)!r}, on_chunk=kill)
+        """
+    )
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, timeout=600)
+    assert proc.returncode == -signal.SIGKILL, proc.stderr.decode()[-2000:]
+    assert sorted(p.name for p in out.glob("chunk_*")) == ["chunk_000000.npz", "chunk_000001.npz"]
+    mtimes = {p.name: p.stat().st_mtime_ns for p in out.glob("chunk_*.npz")}
+    computed = []
+    _assert_same(_run(directory=out, on_chunk=lambda i, n: computed.append(i)), reference)
+    assert computed == [2]
+    assert {p.name: p.stat().st_mtime_ns for p in out.glob("chunk_00000[01].npz")} == mtimes
 
 
 def test_chunk_files_hold_the_rows_of_their_chunk(tmp_path, reference):
