@@ -7,7 +7,6 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-from scipy import stats
 
 from ._batch import BatchResult
 
@@ -33,6 +32,8 @@ def binomial_interval(
         raise ValueError(f"confidence must lie strictly between 0 and 1, got {confidence!r}.")
     if method not in _METHODS:
         raise ValueError(f"method must be one of {list(_METHODS)}, got {method!r}.")
+    from scipy import stats  # lazy: scipy.stats costs ~0.5 s of every `import ambient`
+
     alpha = 1.0 - confidence
     if method == "wilson":
         z = float(stats.norm.ppf(1.0 - alpha / 2))

@@ -6,8 +6,15 @@ import dataclasses
 import os
 from collections.abc import Sequence
 
+import equinox as eqx
 import jax
 import numpy as np
+
+
+@eqx.filter_jit
+def _references_and_metrics(system, controller, ts, xs):
+    x_refs, _ = jax.vmap(controller.reference)(ts)
+    return x_refs, jax.vmap(system.metrics)(xs, x_refs)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -37,16 +44,9 @@ class Trajectory:
 
     @classmethod
     def from_arrays(cls, system, controller, ts, xs, zs, us, ok: bool) -> Trajectory:
-        x_refs, _ = jax.vmap(controller.reference)(ts)
-        # vmap returns dicts with sorted keys; keep the system's order for CSV columns/plots.
-        order: list[str] = []
-
-        def one(x, x_ref):
-            m = system.metrics(x, x_ref)
-            order[:] = list(m)
-            return m
-
-        batched = jax.vmap(one)(xs, x_refs)
+        x_refs, batched = _references_and_metrics(system, controller, ts, xs)
+        # jax returns dicts with sorted keys; keep the system's order for CSV columns/plots.
+        order = list(system.metrics(xs[0], x_refs[0]))
         metrics = {k: batched[k] for k in order}
         ts, xs = np.asarray(ts), np.asarray(xs)
         finite = np.all(np.isfinite(xs), axis=1)

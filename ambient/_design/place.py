@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-import scipy.signal
 
 from .._errors import NotStabilizableError, ShapeError
 from .._linear import LinearSystem
@@ -35,5 +34,7 @@ def place(linear_system: LinearSystem, poles) -> np.ndarray:
             f"{lin.state_dim} (uncontrollable modes stay at "
             f"{np.round(lin.uncontrollable_modes(), 6).tolist()}); got shape {poles.shape}."
         )
+    import scipy.signal  # lazy: it costs ~1 s of every `import ambient`
+
     K_c = scipy.signal.place_poles(kd.A_c, kd.B_c, poles).gain_matrix
     return K_c @ kd.Vc.T
