@@ -201,6 +201,13 @@ def _run(o: Mapping[str, Any], progress: bool | None):
 
     from . import RK4, sample_rigid_body_states, simulate_batch
 
+    if o["dask"]:
+        try:
+            import dask.distributed  # noqa: F401
+        except ImportError:
+            raise ValueError(
+                "'dask' needs dask.distributed: pip install 'ambient-control[dask]'."
+            ) from None
     system, controller = _build(o)
     x0s = sample_rigid_body_states(o["seed"], o["n"], rate_radius=o["rate_radius"])
     ts = np.linspace(0.0, o["t1"], o["n_save"])
