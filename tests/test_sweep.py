@@ -263,3 +263,19 @@ def test_bad_flags_get_a_one_line_error(tmp_path, capsys):
     assert e.value.code == 2
     err = capsys.readouterr().err
     assert "invalid int value: 'ten'" in err and err.count("\n") == 1
+
+
+def test_everything_but_the_dask_path_works_without_dask(monkeypatch, reference):
+    # A fresh interpreter in which dask cannot be imported still imports ambient and its CLI.
+    code = (
+        "import sys; sys.modules['dask'] = sys.modules['distributed'] = None\n"
+        "import ambient, ambient.cli\n"
+        "assert 'dask' not in [m.split('.')[0] for m in sys.modules if sys.modules[m]]\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr.decode()[-2000:]
+    monkeypatch.setitem(sys.modules, "dask", None)
+    monkeypatch.setitem(sys.modules, "dask.distributed", None)
+    _assert_same(_run(), reference)
+    with pytest.raises(ImportError, match=r"client=\.\.\. needs dask.distributed"):
+        _run(client="tcp://127.0.0.1:1")
