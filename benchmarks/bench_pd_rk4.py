@@ -322,10 +322,10 @@ def markdown(result):
         e = next((r for r in rows if r["method"].startswith("(e) numba SoA, all")), None)
         lines.append(f"\nN = {n:,}\n")
         lines.append(
-            "| method | trajectories timed | time / trajectory | state-steps / s "
+            "| method | trajectories timed | time / trajectory | state-steps / s | GFLOP/s "
             "| x (e) all cores | max abs diff vs (e) | compile | note |"
         )
-        lines.append("|---|---:|---:|---:|---:|---:|---:|---|")
+        lines.append("|---|---:|---:|---:|---:|---:|---:|---:|---|")
         for r in rows:
             ratio = f"{r['us_per_traj'] / e['us_per_traj']:.1f}x" if e else "-"
             diff = r.get("max_abs_diff_vs_e")
@@ -333,7 +333,8 @@ def markdown(result):
             comp = "-" if r["compile_s"] is None else f"{r['compile_s']:.1f} s"
             lines.append(
                 f"| {r['method']} | {r['n_timed']:,} | {_fmt_time(r['us_per_traj'])} | "
-                f"{r['state_steps_per_s']:.3g} | {ratio} | {diff} | {comp} | {r['note']} |"
+                f"{r['state_steps_per_s']:.3g} | {r['state_steps_per_s'] * FLOPS_PER_STEP / 1e9:.2g} | "
+                f"{ratio} | {diff} | {comp} | {r['note']} |"
             )
     return "\n".join(lines)
 
@@ -354,6 +355,12 @@ def main(argv=None):
     p.add_argument("--repeat-single", type=int, default=20)
     p.add_argument("--methods", default="abcde", help="subset of abcde to run")
     p.add_argument("--json", type=Path, help="write all numbers here")
+    p.add_argument(
+        "--peak-gflops",
+        type=float,
+        default=134.4,
+        help="float64 peak of the machine (default: 2 cores x 2.1 GHz x 2 AVX-512 FMA x 8 x 2)",
+    )
     args = p.parse_args(argv)
     ns = args.n or [1000]
 
@@ -382,6 +389,11 @@ def main(argv=None):
         result["runs"].append(bench_n(n, args, kernels))
     info["load_end"] = load()
     print(markdown(result))
+    floor = FLOPS_PER_STEP * N_STEPS / (args.peak_gflops * 1e9)
+    print(
+        f"flop floor: {FLOPS_PER_STEP} flops/step x {N_STEPS} steps / {args.peak_gflops} GFLOP/s"
+        f" = {floor * 1e6:.1f} us per trajectory"
+    )
     print(f"load at start {info['load_start']}, at end {info['load_end']}")
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
