@@ -262,6 +262,31 @@ def bench_n(n, args, kernels):
             compile_s=first.wall - chunk_s,
             note=f"chunk_size={kw['chunk_size']}; {np.sum(res.status == 0)} converged",
         )
+    # (a) on all cores: the same API with a local Dask cluster, one single-threaded worker
+    # per core (simulate_batch runs its chunks one after another in-process).
+    if "a" in args.methods and args.dask_workers > 0:
+        from dask.distributed import Client, LocalCluster
+
+        with (
+            LocalCluster(
+                n_workers=args.dask_workers, threads_per_worker=1, dashboard_address=None
+            ) as cluster,
+            Client(cluster) as client,
+        ):
+            kw_d = dict(kw, client=client)
+            warm = x0s[: kw["chunk_size"] * args.dask_workers]
+            with Clock() as first:  # compiles once in every worker
+                ambient.simulate_batch(SYSTEM, CONTROLLER, warm, ts, **kw_d)
+            with Clock() as c:
+                res_d = ambient.simulate_batch(SYSTEM, CONTROLLER, x0s, ts, **kw_d)
+        row(
+            f"(a) ours, Dask {args.dask_workers} workers",
+            n,
+            c,
+            res_d.x_final,
+            compile_s=first.wall,
+            note="client=LocalCluster; compile column: first call incl. worker start",
+        )
     # (d) plain vmap over diffrax.
     if "d" in args.methods:
         m = min(n, args.d_max)
@@ -354,6 +379,9 @@ def main(argv=None):
     p.add_argument("--repeat", type=int, default=1, help="timed repeats of (a), (e): best")
     p.add_argument("--repeat-single", type=int, default=20)
     p.add_argument("--methods", default="abcde", help="subset of abcde to run")
+    p.add_argument(
+        "--dask-workers", type=int, default=2, help="(a) again on a local Dask cluster; 0: skip"
+    )
     p.add_argument("--json", type=Path, help="write all numbers here")
     p.add_argument(
         "--peak-gflops",
@@ -400,6 +428,6 @@ def main(argv=None):
         args.json.write_text(json.dumps(result, indent=1))
 
 
-if __name__ == "__main__":
+if __name__ == "__main__":  # the guard matters: Dask's worker processes import this file
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     main()
