@@ -35,3 +35,23 @@ def test_ci_runs_the_readme_test_command():
     command = test_line.split("&&")[-1].strip()
     ci = (README.parent / ".ci" / "run").read_text()
     assert command in ci.splitlines()
+
+
+def test_readme_design_toolkit_example_stabilizes_the_pendulum():
+    block = next(b for b in _python_blocks() if "ConstrainedSystem(" in b)
+    ns: dict = {}
+    exec(compile(block, "README.md", "exec"), ns)
+    traj = ns["traj"]
+    assert traj.metrics["err"][0] > 0.2 and traj.metrics["err"][-1] < 1e-3
+
+
+def test_readme_monte_carlo_example_runs_scaled_down(tmp_path, monkeypatch):
+    block = next(b for b in _python_blocks() if "simulate_batch(" in b)
+    assert "10_000" in block
+    monkeypatch.chdir(tmp_path)  # the example writes its chunks to ./sweep
+    ns: dict = {}
+    exec(compile(block.replace("10_000", "16"), "README.md", "exec"), ns)
+    report = ns["report"]
+    assert (tmp_path / "sweep" / "manifest.json").exists()
+    assert report.n == 16
+    assert "converged" in report.summary()
