@@ -71,6 +71,8 @@ from .models.rigid_body_control import tracking_epsilon_bound as tracking_epsilo
 from .models.rigid_body_reference import RigidBodyReference as RigidBodyReference
 from .models.rigid_body_reference import constant_reference as constant_reference
 from .models.rigid_body_reference import paper_reference as paper_reference
+from .models.rigid_body_torque import ComputedTorque as ComputedTorque
+from .models.rigid_body_torque import TorqueRigidBody as TorqueRigidBody
 from .models.spherical_pendulum import pendulum_constraint as pendulum_constraint
 from .models.spherical_pendulum import pendulum_state as pendulum_state
 from .models.spherical_pendulum import spherical_pendulum as spherical_pendulum

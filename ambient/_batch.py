@@ -23,6 +23,7 @@ from ._simulate import solve_closed_loop
 from ._system import AbstractSystem
 from .manifolds import so3
 from .models.rigid_body import RigidBody
+from .models.rigid_body_torque import TorqueRigidBody
 
 CONVERGED = 0
 NOT_CONVERGED = 1
@@ -145,7 +146,7 @@ def _summarize(spec: BatchSpec, system, controller, x0):
     status = jnp.where(~ok, DIVERGED, jnp.where(below[-1], CONVERGED, NOT_CONVERGED))
     t_converged = jnp.where(status == CONVERGED, ts[jnp.argmax(stays)], jnp.nan)
     t_diverged = jnp.where(jnp.all(finite), jnp.nan, ts[jnp.argmin(finite)])
-    if isinstance(system, RigidBody):
+    if isinstance(system, RigidBody | TorqueRigidBody):
         R_ref0 = x_refs[0, :9].reshape(3, 3)
         R_init = x0[:9].reshape(3, 3)
         initial_angle = so3.angle(R_ref0.T @ R_init)
