@@ -296,11 +296,13 @@ def bench_n(n, args, kernels):
             xs = jnp.asarray(x0s[:m])
             with Clock() as first:
                 f(xs).block_until_ready()
-            with Clock() as c:
-                out = np.asarray(f(xs))
-            row(
-                name, m, c, out, compile_s=first.wall - c.wall, note="" if m == n else f"first {m}"
-            )
+            c = None
+            for _ in range(args.repeat):
+                with Clock() as ci:
+                    out = np.asarray(f(xs))
+                c = ci if c is None or ci.wall < c.wall else c
+            note = "" if m == n else f"first {m}"
+            row(name, m, c, out, compile_s=first.wall - c.wall, note=note)
     # (b), (c): loops over a subset.
     m = min(n, args.subset)
     if "b" in args.methods:
@@ -376,7 +378,7 @@ def main(argv=None):
     p.add_argument("--chunk", type=int, default=1024, help="chunk_size for (a)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--rate-radius", type=float, default=2.0, help="ball of initial rates")
-    p.add_argument("--repeat", type=int, default=1, help="timed repeats of (a), (e): best")
+    p.add_argument("--repeat", type=int, default=1, help="timed repeats of (a), (d), (e): best")
     p.add_argument("--repeat-single", type=int, default=20)
     p.add_argument("--methods", default="abcde", help="subset of abcde to run")
     p.add_argument(
