@@ -314,7 +314,7 @@ def bench_n(n, args, kernels):
             out = run_control(x0s[:m])
         row("(c) control.input_output_response", m, c, out, note=f"first {m}; RK45")
 
-    return {"n": n, "rows": rows, "load_before": load()}
+    return {"n": n, "rows": rows, "load_after": load()}
 
 
 def single_trajectory(args):

@@ -1,8 +1,8 @@
 """Where the time of (a) goes: the same RK4 run with one overhead removed at a time.
 
 All rows integrate the paper's PD closed loop (``bench_pd_rk4.py``) with classical RK4,
-``dt = 0.01``, from the same ``--n`` initial states, in one process, one core's worth of
-work per row (JAX and numba both single-threaded here):
+``dt = 0.01``, from the same ``--n`` initial states, in one process (numba on one thread; XLA
+asked for one thread, though its CPU runtime still spins worker threads, which CPU time counts):
 
 - L0 ``vmap(diffeqsolve)``, diffrax's generic Butcher-tableau RK4 (row (d) of the benchmark);
 - L1 ``vmap(diffeqsolve)``, ``ambient.RK4`` (hand-written step): what ``simulate_batch`` runs;
