@@ -14,7 +14,9 @@ import json
 import os
 import tempfile
 import types
+from collections import deque
 from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -80,7 +82,8 @@ def simulate_batch(
       every save time from ``t_converged`` to the end.
     - ``history``: also keep every metric at every save time (shape ``(N, T)`` each).
     - ``chunk_size``: trajectories per chunk; bounds memory (about
-      ``chunk_size * T * n`` floats per chunk).
+      ``chunk_size * T * n`` floats per chunk). Without ``client``, one chunk per CPU core
+      runs at a time, each in its own thread.
     - ``manifold_tol``: how far each initial state may be from the state manifold; ``None``
       allows any.
     - ``directory``: if given, write each finished chunk there as it completes, with a
@@ -205,8 +208,7 @@ def simulate_batch(
     )
     try:
         if client is None:
-            for i in todo:
-                finish(i, solve_chunk(spec.rows(*bounds[i], size), padded(i)))
+            _run_local([spec.rows(*bounds[i], size) for i in todo], todo, padded, finish)
         else:
             _run_dask(client, [spec.rows(*bounds[i], size) for i in todo], todo, padded, finish)
     finally:
@@ -214,6 +216,27 @@ def simulate_batch(
     return BatchResult.from_chunks(
         [chunks[i] for i in range(n_chunks)], ts, threshold, converge_on
     )
+
+
+def _run_local(specs, todo, padded, finish):
+    # JAX releases the GIL while a chunk runs, so one thread per core runs chunks on all
+    # cores (2.3x on 2 cores, benchmarks/README.md). Chunks are finished (stored, counted)
+    # in order, in this thread, with at most one per core in flight.
+    workers = max(1, min(os.cpu_count() or 1, len(todo)))
+    if workers == 1:
+        for i, spec in zip(todo, specs, strict=True):
+            finish(i, solve_chunk(spec, padded(i)))
+        return
+    with ThreadPoolExecutor(workers) as pool:
+        pending: deque = deque()
+        for i, spec in zip(todo, specs, strict=True):
+            pending.append((i, pool.submit(solve_chunk, spec, padded(i))))
+            if len(pending) == workers:
+                j, future = pending.popleft()
+                finish(j, future.result())
+        while pending:
+            j, future = pending.popleft()
+            finish(j, future.result())
 
 
 def _run_dask(client, specs, todo, padded, finish):
