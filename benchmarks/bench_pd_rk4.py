@@ -242,7 +242,7 @@ def bench_n(n, args, kernels):
         kw = {
             "solver": ambient.RK4(),
             "dt": DT,
-            "chunk_size": min(args.chunk, n),
+            "chunk_size": args.chunk or min(1024, -(-n // (os.cpu_count() or 1))),
             "progress": False,
             "max_steps": N_STEPS + 16,
         }
@@ -375,7 +375,9 @@ def main(argv=None):
     p.add_argument("--n", type=int, action="append", help="batch size (repeatable)")
     p.add_argument("--subset", type=int, default=20, help="trajectories timed for (b), (c)")
     p.add_argument("--d-max", type=int, default=10_000, help="trajectories timed for (d)")
-    p.add_argument("--chunk", type=int, default=1024, help="chunk_size for (a)")
+    p.add_argument(
+        "--chunk", type=int, default=0, help="chunk_size for (a); 0: min(1024, N / cores)"
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--rate-radius", type=float, default=2.0, help="ball of initial rates")
     p.add_argument("--repeat", type=int, default=1, help="timed repeats of (a), (d), (e): best")
