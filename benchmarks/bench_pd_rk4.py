@@ -384,7 +384,7 @@ def main(argv=None):
     p.add_argument("--repeat-single", type=int, default=20)
     p.add_argument("--methods", default="abcde", help="subset of abcde to run")
     p.add_argument(
-        "--dask-workers", type=int, default=2, help="(a) again on a local Dask cluster; 0: skip"
+        "--dask-workers", type=int, default=0, help="(a) again on a local Dask cluster (0: skip)"
     )
     p.add_argument("--json", type=Path, help="write all numbers here")
     p.add_argument(
