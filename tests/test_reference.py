@@ -10,6 +10,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 import numpy as np
+import paper_numpy as paper
 import pytest
 
 import ambient as am
@@ -17,30 +18,8 @@ import ambient as am
 TS = np.linspace(0.0, 10.0, 2001)
 
 
-def hat(w):
-    return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
-
-
-def paper_R0(t):
-    """The paper's R0(t), transcribed from section "Tracking via Linearization"."""
-    c, s = np.cos(t), np.sin(t)
-    return np.array(
-        [
-            [c**2, -s, c * s],
-            [s**2 + c**2 * s, c**2, c * s**2 - c * s],
-            [c * s**2 - c * s, c * s, c**2 + s**3],
-        ]
-    )
-
-
-def paper_Omega0(t):
-    c, s = np.cos(t), np.sin(t)
-    return np.array([c**2 - s, 1.0 - s, c * (1.0 + s)])
-
-
-def paper_u0(t):
-    c, s = np.cos(t), np.sin(t)
-    return np.array([-2.0 * c * s - c, -c, -s * (1.0 + s) + c**2])
+hat = paper.hat
+paper_R0, paper_Omega0, paper_u0 = paper.R0, paper.Omega0, paper.u0
 
 
 def on_grid(f, ts):

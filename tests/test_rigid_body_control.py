@@ -11,6 +11,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 import numpy as np
+import paper_numpy as paper
 import pytest
 from scipy.integrate import cumulative_trapezoid, solve_ivp
 from scipy.linalg import expm
@@ -22,38 +23,8 @@ import ambient as am
 # -- NumPy versions of the paper's objects (written from the paper, not from ambient) -----
 
 
-def hat(w):
-    return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
-
-
-def vee_skew(a):
-    """``Skew(a)^vee``."""
-    return 0.5 * np.array([a[2, 1] - a[1, 2], a[0, 2] - a[2, 0], a[1, 0] - a[0, 1]])
-
-
-def sym(a):
-    return 0.5 * (a + a.T)
-
-
-def R0_paper(t):
-    c, s = np.cos(t), np.sin(t)
-    return np.array(
-        [
-            [c**2, -s, c * s],
-            [s**2 + c**2 * s, c**2, c * s**2 - c * s],
-            [c * s**2 - c * s, c * s, c**2 + s**3],
-        ]
-    )
-
-
-def Omega0_paper(t):
-    c, s = np.cos(t), np.sin(t)
-    return np.array([c**2 - s, 1.0 - s, c * (1.0 + s)])
-
-
-def u0_paper(t):
-    c, s = np.cos(t), np.sin(t)
-    return np.array([-2.0 * c * s - c, -c, -s * (1.0 + s) + c**2])
+hat, vee_skew, sym = paper.hat, paper.vee_skew, paper.sym
+R0_paper, Omega0_paper, u0_paper = paper.R0, paper.Omega0, paper.u0
 
 
 def charpoly_roots(coeff_mats):
