@@ -654,3 +654,15 @@ def test_quaternion_rejects_wrong_shape():
 
 def _esc(s: str) -> str:
     return s.replace("(", r"\(").replace(")", r"\)")
+
+
+@pytest.mark.parametrize("axis", [np.zeros(3), np.array([np.nan, 0.0, 1.0])])
+def test_from_axis_angle_rejects_an_axis_with_no_direction(axis):
+    with pytest.raises(ValueError, match="axis must be a finite non-zero vector"):
+        so3.from_axis_angle(axis, 0.3)
+
+
+def test_from_axis_angle_matches_scipy_for_an_unnormalised_axis():
+    axis, angle = np.array([1.0, 2.0, -0.5]), 2.1
+    want = Rotation.from_rotvec(axis / np.linalg.norm(axis) * angle).as_matrix()
+    np.testing.assert_allclose(so3.from_axis_angle(axis, angle), want, atol=1e-14)

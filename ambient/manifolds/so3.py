@@ -104,9 +104,15 @@ def exp(w) -> jax.Array:
 
 
 def from_axis_angle(axis, angle) -> jax.Array:
-    """Rotation by ``angle`` radians about ``axis`` (shape ``(3,)``, normalised here)."""
+    """Rotation by ``angle`` radians about ``axis`` (shape ``(3,)``, normalised here).
+
+    **Raises:** ``ValueError`` for a zero (or non-finite) axis, which names no direction.
+    """
     axis = _vec3("axis", axis)
-    return exp(axis / jnp.linalg.norm(axis) * angle)
+    norm = jnp.linalg.norm(axis)
+    if is_concrete(norm) and not (np.isfinite(float(norm)) and float(norm) > 0):
+        raise ValueError(f"axis must be a finite non-zero vector, got {np.asarray(axis)}.")
+    return exp(axis / norm * angle)
 
 
 def log(r) -> jax.Array:
