@@ -16,7 +16,7 @@ import numpy as np
 from ._errors import NotEquilibriumError, ReferenceTrajectoryError, ShapeError
 from ._linear import LinearSystem
 from ._system import AbstractSystem
-from ._validate import check_finite, check_shape, shape_str
+from ._validate import check_finite, check_shape, shape_str, worst_violation
 
 
 def _constraint_fn(system) -> Callable | None:
@@ -173,8 +173,8 @@ def linearize_along(
     }
     for name in ("manifold", "dynamics"):
         r = res[name]
-        i = int(np.argmax(np.where(np.isfinite(r), r, np.inf)))
-        if not np.isfinite(r[i]) or r[i] > tol:
+        i = worst_violation(r, tol)
+        if i is not None:
             raise ReferenceTrajectoryError(
                 f"The reference {what[name]} = {r[i]:.3g} at t = {ts_np[i]:.6g} "
                 f"(tolerance {tol:.3g}; largest over {ts_np.size} sample times)."

@@ -98,6 +98,14 @@ def check_hurwitz(name: str, m: np.ndarray, *, what: str = "") -> np.ndarray:
     return eig
 
 
+def worst_violation(residual, tol: float) -> int | None:
+    """Index of the largest entry of ``residual`` (shape ``(T,)``, NaN counting as largest)
+    if it exceeds ``tol``, else ``None``."""
+    r = np.asarray(residual)
+    i = int(np.argmax(np.where(np.isfinite(r), r, np.inf)))
+    return i if not np.isfinite(r[i]) or r[i] > tol else None
+
+
 def _fmt(values) -> str:
     vals = np.atleast_1d(values)
     parts = []

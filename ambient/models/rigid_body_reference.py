@@ -10,6 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._errors import ReferenceTrajectoryError
+from .._validate import worst_violation
 from ..manifolds import so3
 from .rigid_body import pack_state
 
@@ -64,8 +65,8 @@ class RigidBodyReference(eqx.Module):
         ``tol``, naming the residual, its size and the time; return ``self`` otherwise."""
         ts_np = np.asarray(ts, dtype=np.float64).reshape(-1)
         for name, r in self.residuals(ts_np).items():
-            i = int(np.argmax(np.where(np.isfinite(r), r, np.inf)))
-            if not np.isfinite(r[i]) or r[i] > tol:
+            i = worst_violation(r, tol)
+            if i is not None:
                 raise ReferenceTrajectoryError(
                     f"The reference violates {name} at t = {ts_np[i]:.6g}: residual "
                     f"{r[i]:.3g} > tolerance {tol:.3g} (see (ref:traj:rigid))."
