@@ -21,9 +21,6 @@ import numpy as np
 from ._controller import AbstractController
 from ._simulate import solve_closed_loop
 from ._system import AbstractSystem
-from .manifolds import so3
-from .models.rigid_body import RigidBody
-from .models.rigid_body_torque import TorqueRigidBody
 
 CONVERGED = 0
 NOT_CONVERGED = 1
@@ -146,12 +143,11 @@ def _summarize(spec: BatchSpec, system, controller, x0):
     status = jnp.where(~ok, DIVERGED, jnp.where(below[-1], CONVERGED, NOT_CONVERGED))
     t_converged = jnp.where(status == CONVERGED, ts[jnp.argmax(stays)], jnp.nan)
     t_diverged = jnp.where(jnp.all(finite), jnp.nan, ts[jnp.argmin(finite)])
-    if isinstance(system, RigidBody | TorqueRigidBody):
-        R_ref0 = x_refs[0, :9].reshape(3, 3)
-        R_init = x0[:9].reshape(3, 3)
-        initial_angle = so3.angle(R_ref0.T @ R_init)
-    else:
-        initial_angle = jnp.asarray(jnp.nan)
+    # Models on SO(3) say how to measure their attitude error; others have none.
+    attitude_angle = getattr(system, "attitude_angle", None)
+    initial_angle = (
+        jnp.asarray(jnp.nan) if attitude_angle is None else attitude_angle(x0, x_refs[0])
+    )
     out = {
         "x0": x0,
         "x_final": xs[-1],
@@ -206,8 +202,8 @@ class BatchResult:
     - ``final_error``: the error (max of the ``converge_on`` metrics) at the final time.
     - ``initial_metrics``, ``final_metrics``: each metric of ``system.metrics`` at the first
       and last save time, shape ``(N,)`` each.
-    - ``initial_angle``: for the rigid body, the angle of ``R_ref(t0)^T R(0)`` in
-      ``[0, pi]``; ``nan`` for other systems.
+    - ``initial_angle``: for systems with ``attitude_angle`` (the rigid bodies), the angle
+      of ``R_ref(t0)^T R(0)`` in ``[0, pi]``; ``nan`` for other systems.
     - ``history``: each metric at every save time, shape ``(N, T)``, or ``None``.
     - ``threshold``, ``converge_on``: the convergence criterion.
     """

@@ -143,6 +143,12 @@ class RigidBody(AbstractSystem):
                 ) from None
         return x
 
+    def attitude_angle(self, x, x_ref) -> jax.Array:
+        """Geodesic angle between the attitudes of ``x`` and ``x_ref``, in ``[0, pi]``."""
+        R, _ = unpack_state(x)
+        R_ref, _ = unpack_state(x_ref)
+        return so3.geodesic_distance(R_ref, R)
+
     def metrics(self, x, x_ref) -> dict[str, jax.Array]:
         """``err_R = ||R - R_ref||``, ``err_Omega = ||Omega - Omega_ref||`` and the drift
         ``||R^T R - I||`` (all Frobenius; their gradients at zero error are 0, not NaN)."""

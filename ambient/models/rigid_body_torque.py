@@ -55,6 +55,9 @@ class TorqueRigidBody(AbstractSystem):
     def check_state(self, x, tol: float | None = 1e-6) -> jax.Array:
         return self.body.check_state(x, tol)
 
+    def attitude_angle(self, x, x_ref) -> jax.Array:
+        return self.body.attitude_angle(x, x_ref)
+
     def metrics(self, x, x_ref) -> dict[str, jax.Array]:
         return self.body.metrics(x, x_ref)
 
