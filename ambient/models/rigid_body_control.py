@@ -55,13 +55,18 @@ def tracking_epsilon_bound(k_P: float, K_D) -> float:
     return float(min(np.sqrt(k_P), 4 * k_P * eig[0] / (4 * k_P + eig[-1] ** 2)))
 
 
-def _check_pd(K_P, K_D):
+def _pd_gains(K_P, K_D) -> tuple[jax.Array, jax.Array]:
+    """``(K_P, K_D)`` as ``(3, 3)`` arrays, after the test of ``(point:stab:Hurwitz)``."""
     check_hurwitz("[[0, I], [-K_P, -K_D]]", pd_matrix(K_P, K_D), what="(point:stab:Hurwitz)")
+    return jnp.asarray(gain_matrix("K_P", K_P)), jnp.asarray(gain_matrix("K_D", K_D))
 
 
-def _check_pid(K_P, K_I, K_D):
+def _pid_gains(K_P, K_I, K_D) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """``(K_P, K_I, K_D)`` as ``(3, 3)`` arrays, after the test of ``(PID:poly)``."""
     m = pid_matrix(K_P, K_I, K_D)
     check_hurwitz("The PID companion matrix", m, what="roots of (PID:poly)")
+    g = [jnp.asarray(gain_matrix(n, k)) for n, k in (("K_P", K_P), ("K_I", K_I), ("K_D", K_D))]
+    return g[0], g[1], g[2]
 
 
 def _check_kp_kd(k_P, K_D) -> tuple[float, np.ndarray]:
@@ -94,9 +99,7 @@ class PDStabilizer(AbstractStaticController):
 
     def __init__(self, R0, K_P, K_D):
         self.R0 = so3.check(R0, 1e-9, name="R0")
-        _check_pd(K_P, K_D)
-        self.K_P = jnp.asarray(gain_matrix("K_P", K_P))
-        self.K_D = jnp.asarray(gain_matrix("K_D", K_D))
+        self.K_P, self.K_D = _pd_gains(K_P, K_D)
 
     def control(self, t, x):
         R, Omega = unpack_state(x)
@@ -123,10 +126,7 @@ class PIDStabilizer(AbstractController):
 
     def __init__(self, R0, K_P, K_I, K_D):
         self.R0 = so3.check(R0, 1e-9, name="R0")
-        _check_pid(K_P, K_I, K_D)
-        self.K_P = jnp.asarray(gain_matrix("K_P", K_P))
-        self.K_I = jnp.asarray(gain_matrix("K_I", K_I))
-        self.K_D = jnp.asarray(gain_matrix("K_D", K_D))
+        self.K_P, self.K_I, self.K_D = _pid_gains(K_P, K_I, K_D)
 
     def init_state(self):
         return jnp.zeros(3)
@@ -172,9 +172,7 @@ class TrackingCompensatedPD(AbstractStaticController):
 
     def __init__(self, reference, K_P, K_D):
         self.ref = _as_reference(reference)
-        _check_pd(K_P, K_D)
-        self.K_P = jnp.asarray(gain_matrix("K_P", K_P))
-        self.K_D = jnp.asarray(gain_matrix("K_D", K_D))
+        self.K_P, self.K_D = _pd_gains(K_P, K_D)
 
     def control(self, t, x):
         zk, dOm, Om0, u0 = _tracking_errors(self.ref, t, x)
@@ -199,10 +197,7 @@ class TrackingCompensatedPID(AbstractController):
 
     def __init__(self, reference, K_P, K_I, K_D):
         self.ref = _as_reference(reference)
-        _check_pid(K_P, K_I, K_D)
-        self.K_P = jnp.asarray(gain_matrix("K_P", K_P))
-        self.K_I = jnp.asarray(gain_matrix("K_I", K_I))
-        self.K_D = jnp.asarray(gain_matrix("K_D", K_D))
+        self.K_P, self.K_I, self.K_D = _pid_gains(K_P, K_I, K_D)
 
     def init_state(self):
         return jnp.zeros(3)
