@@ -63,17 +63,23 @@ from ._errors import AmbientError as AmbientError
 from ._errors import AmbientWarning as AmbientWarning
 from ._errors import ArgumentError as ArgumentError
 from ._errors import ArgumentTypeError as ArgumentTypeError
+from ._errors import FastPathWarning as FastPathWarning
+from ._errors import FileAccessError as FileAccessError
 from ._errors import GainConditionError as GainConditionError
+from ._errors import MissingDependencyError as MissingDependencyError
 from ._errors import NonFiniteError as NonFiniteError
 from ._errors import NotEquilibriumError as NotEquilibriumError
 from ._errors import NotOnManifoldError as NotOnManifoldError
 from ._errors import NotRegularError as NotRegularError
 from ._errors import NotStabilizableError as NotStabilizableError
+from ._errors import PolePlacementError as PolePlacementError
 from ._errors import ReferenceTrajectoryError as ReferenceTrajectoryError
 from ._errors import ShapeError as ShapeError
 from ._errors import SimulationError as SimulationError
 from ._errors import SweepFileError as SweepFileError
 from ._errors import SweepMismatchError as SweepMismatchError
+from ._errors import SweepNotFoundError as SweepNotFoundError
+from ._errors import UnknownKeyError as UnknownKeyError
 from ._errors import UnstableStepError as UnstableStepError
 
 # simulation

@@ -69,6 +69,41 @@ class SweepFileError(AmbientError, ValueError):
     message names the file."""
 
 
+class PolePlacementError(ArgumentError):
+    """Poles that [``place``][ambient.place] cannot assign: a non-finite pole, a complex pole
+    without its conjugate, or a pole repeated more often than ``rank(B)``; the message names
+    the pole."""
+
+
+class UnknownKeyError(ArgumentError, KeyError):
+    """A name (a state component, a metric, an experiment, a controller, a scenario) is not
+    among the known ones; the message lists them. Also a ``KeyError``."""
+
+    def __str__(self) -> str:
+        # KeyError quotes its argument; the message reads better as written.
+        return str(self.args[0]) if self.args else ""
+
+
+class SweepNotFoundError(SweepFileError, FileNotFoundError):
+    """A sweep directory, its manifest or a chunk file is missing (never written, unfinished, or
+    deleted while the sweep ran). Also a ``FileNotFoundError``."""
+
+
+class FileAccessError(AmbientError, OSError):
+    """A file cannot be read or written (a configuration file, a CSV, a figure); the message
+    names the path and the cause. Also an ``OSError``."""
+
+
+class MissingDependencyError(AmbientError, ImportError):
+    """An optional dependency is not installed; the message names the extra to install. Also an
+    ``ImportError``."""
+
+
 class AmbientWarning(UserWarning):
     """Base class of the warnings ambient issues (chunks recomputed on resume, values the
     sweep fingerprint cannot see)."""
+
+
+class FastPathWarning(AmbientWarning, RuntimeWarning):
+    """The scalarized fast path is not taken (the backend started before the fusion option
+    could apply, or the modules do not scalarize) and the standard path runs instead."""

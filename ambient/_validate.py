@@ -13,11 +13,13 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._errors import (
+    AmbientError,
     ArgumentError,
     ArgumentTypeError,
     GainConditionError,
     NonFiniteError,
     ShapeError,
+    UnknownKeyError,
 )
 
 
@@ -99,28 +101,58 @@ def real_scalar(name: str, value, *, what: str = "a real number") -> float:
     return float(arr)
 
 
-def positive_number(name: str, value, *, allow_zero: bool = False, allow_none: bool = False):
+def positive_number(
+    name: str,
+    value,
+    *,
+    allow_zero: bool = False,
+    allow_none: bool = False,
+    what: str = "",
+    error: type[AmbientError] = ArgumentError,
+):
     """``value`` as a finite float ``> 0`` (``>= 0`` with ``allow_zero``; ``None`` passes with
-    ``allow_none``); raise [``ArgumentError``][ambient.ArgumentError] naming ``name`` otherwise
-    ([``ArgumentTypeError``][ambient.ArgumentTypeError] for a value that is no real number)."""
+    ``allow_none``); raise ``error`` (default [``ArgumentError``][ambient.ArgumentError]; a gain's
+    check passes [``GainConditionError``][ambient.GainConditionError]) naming ``name`` otherwise
+    ([``ArgumentTypeError``][ambient.ArgumentTypeError] for a value that is no real number,
+    booleans included). ``what`` replaces the description in the message."""
     if value is None and allow_none:
         return None
-    what = ("a number >= 0" if allow_zero else "a positive number") + (
+    what = what or ("a number >= 0" if allow_zero else "a positive number") + (
         " or None" if allow_none else ""
     )
     v = real_scalar(name, value, what=what)
     if not (np.isfinite(v) and (v >= 0 if allow_zero else v > 0)):
-        raise ArgumentError(f"{name} must be {what}, got {value!r}.")
+        raise error(f"{name} must be {what}, got {value!r}.")
     return v
 
 
+def finite_number(name: str, value) -> float:
+    """``value`` as a finite float; [``ArgumentError``][ambient.ArgumentError] for NaN or
+    infinity, [``ArgumentTypeError``][ambient.ArgumentTypeError] for a value that is no real
+    number (booleans included)."""
+    v = real_scalar(name, value, what="a finite real number")
+    if not np.isfinite(v):
+        raise ArgumentError(f"{name} must be a finite real number, got {value!r}.")
+    return v
+
+
+def tolerance(name: str, value) -> float:
+    """A tolerance: a finite float ``> 0``. NaN would switch a comparison off (``r > nan`` is
+    never true) and a negative one would fail everything, so both are refused."""
+    return positive_number(
+        name,
+        value,
+        what="a finite positive tolerance (e.g. 1e-6; NaN and values <= 0 are refused)",
+    )
+
+
 def positive_int(name: str, value, *, least: int = 1) -> int:
-    """``value`` as an ``int >= least``; raise [``ArgumentError``][ambient.ArgumentError] naming
-    ``name`` otherwise ([``ArgumentTypeError``][ambient.ArgumentTypeError] for a value that is no
-    number). An integral float such as ``1e3`` is accepted."""
+    """``value`` as an ``int >= least`` (a count); raise [``ArgumentError``][ambient.ArgumentError]
+    naming ``name`` otherwise ([``ArgumentTypeError``][ambient.ArgumentTypeError] for a value that
+    is no number, booleans included). An integral float such as ``1e3`` is accepted."""
     what = "a positive integer" if least == 1 else f"an integer >= {least}"
     if isinstance(value, bool) or not isinstance(value, int | np.integer):
-        if not isinstance(value, float | np.floating):
+        if isinstance(value, bool) or not isinstance(value, float | np.floating):
             raise ArgumentTypeError(f"{name} must be {what}, got {describe(value)}.")
         if not float(value).is_integer():
             raise ArgumentError(f"{name} must be {what}, got {value!r}.")
@@ -128,6 +160,115 @@ def positive_int(name: str, value, *, least: int = 1) -> int:
     if value < least:
         raise ArgumentError(f"{name} must be {what}, got {value!r}.")
     return int(value)
+
+
+def check_bool(name: str, value) -> bool:
+    """``value`` if it is a ``bool`` (or a NumPy bool); an
+    [``ArgumentTypeError``][ambient.ArgumentTypeError] otherwise, so ``"yes"`` or ``1`` is not
+    read as true."""
+    if isinstance(value, bool | np.bool_):
+        return bool(value)
+    raise ArgumentTypeError(f"{name} must be True or False, got {describe(value)}.")
+
+
+def check_optional_bool(name: str, value) -> bool | None:
+    """``None`` or [``check_bool``][]."""
+    if value is None:
+        return None
+    if isinstance(value, bool | np.bool_):
+        return bool(value)
+    raise ArgumentTypeError(f"{name} must be True, False or None, got {describe(value)}.")
+
+
+def check_choice(name: str, value, choices, *, hint: str = ""):
+    """``value`` if it is one of ``choices``; [``ArgumentError``][ambient.ArgumentError] listing
+    them otherwise."""
+    choices = list(choices)
+    try:
+        ok = value in choices
+    except TypeError:  # an unhashable value among hashable choices
+        ok = False
+    if isinstance(value, bool | np.bool_) and not any(isinstance(c, bool) for c in choices):
+        ok = False  # True == 1: a flag is not a number
+    if not ok:
+        extra = f" {hint}" if hint else ""
+        raise ArgumentError(f"{name} must be one of {choices}, got {value!r}.{extra}")
+    return value
+
+
+def lookup(what: str, mapping, key, *, hint: str = ""):
+    """``mapping[key]``; an [``UnknownKeyError``][ambient.UnknownKeyError] (also a ``KeyError``)
+    naming ``what`` and the known keys otherwise."""
+    try:
+        return mapping[key]
+    except (KeyError, TypeError):
+        extra = f" {hint}" if hint else ""
+        raise UnknownKeyError(
+            f"Unknown {what} {key!r}; choose from {list(mapping)}.{extra}"
+        ) from None
+
+
+def random_key(key, name: str = "key") -> jax.Array:
+    """A ``jax.random`` key from a key (raw ``uint32`` of shape ``(2,)`` or typed) or an ``int``
+    seed; [``ArgumentTypeError``][ambient.ArgumentTypeError] for anything else (booleans
+    included), [``ArgumentError``][ambient.ArgumentError] for a seed outside int64."""
+    if isinstance(key, bool | np.bool_):
+        raise ArgumentTypeError(f"{name} must be a jax.random key or an int seed, got {key!r}.")
+    if isinstance(key, int | np.integer):
+        if not -(2**63) <= int(key) < 2**63:
+            raise ArgumentError(f"{name} must be an int seed in [-2^63, 2^63), got {key}.")
+        return jax.random.PRNGKey(int(key))
+    if isinstance(key, jax.Array) and jnp.issubdtype(key.dtype, jax.dtypes.prng_key):
+        return key
+    try:
+        arr = jnp.asarray(key)
+    except (TypeError, ValueError):
+        arr = None
+    if arr is None or arr.shape != (2,) or arr.dtype != jnp.uint32:
+        raise ArgumentTypeError(
+            f"{name} must be a jax.random key (jax.random.PRNGKey(seed)) or an int seed, got "
+            f"{describe(key)}."
+        )
+    return arr
+
+
+def time_span(name: str, span) -> tuple[float, float]:
+    """``(t0, t1)`` as two finite floats with ``t0 < t1``; an
+    [``ArgumentError``][ambient.ArgumentError] otherwise."""
+    try:
+        t0, t1 = span
+    except (TypeError, ValueError):
+        raise ArgumentTypeError(
+            f"{name} must be a pair (t0, t1) with t0 < t1, got {describe(span)}."
+        ) from None
+    t0 = real_scalar(f"{name}[0]", t0, what="a finite time")
+    t1 = real_scalar(f"{name}[1]", t1, what="a finite time")
+    if not (np.isfinite(t0) and np.isfinite(t1) and t0 < t1):
+        raise ArgumentError(f"{name} must be (t0, t1) with t0 < t1, got {span!r}.")
+    return t0, t1
+
+
+def time_grid(name: str, ts, *, least: int = 2) -> np.ndarray:
+    """``ts`` as a finite, strictly increasing float64 array of shape ``(T,)``, ``T >= least``
+    (a concrete copy); [``ShapeError``][ambient.ShapeError] for another shape,
+    [``ArgumentError``][ambient.ArgumentError] naming the first out-of-order pair otherwise."""
+    if not is_concrete(ts):
+        raise ArgumentTypeError(f"{name} must be a concrete array of times, not a JAX tracer.")
+    arr = np.asarray(as_real_array(name, ts), dtype=np.float64)
+    if arr.ndim != 1 or arr.shape[0] < least:
+        raise ShapeError(
+            f"{name} must be a 1-d grid of at least {least} times, got shape "
+            f"{shape_str(arr.shape)}."
+        )
+    check_finite(name, arr)
+    bad = np.flatnonzero(np.diff(arr) <= 0)
+    if bad.size:
+        i = int(bad[0]) + 1
+        raise ArgumentError(
+            f"{name} must be strictly increasing, but {name}[{i}] = {float(arr[i])!r} <= "
+            f"{name}[{i - 1}] = {float(arr[i - 1])!r}. Sort the grid and drop repeated times."
+        )
+    return arr
 
 
 def shape_str(shape: Sequence[int]) -> str:
@@ -189,18 +330,39 @@ def gain_matrix(name: str, x, n: int = 3) -> np.ndarray:
     return concrete_matrix(name, arr, (n, n))
 
 
-def check_symmetric_positive_definite(name: str, m: np.ndarray, *, tol: float = 1e-12) -> None:
-    asym = float(np.max(np.abs(m - m.T)))
+def check_symmetric_positive_definite(
+    name: str,
+    m: np.ndarray,
+    *,
+    tol: float = 1e-12,
+    semidefinite: bool = False,
+    above: float | None = None,
+    error: type[AmbientError] = GainConditionError,
+    context: str = "",
+) -> np.ndarray:
+    """The one check of symmetric (semi-)definite matrices; returns the eigenvalues of the
+    symmetric part, ascending.
+
+    ``m`` (a concrete ``(n, n)`` float array) must be symmetric to ``1e-10`` of its scale and
+    have eigenvalues ``> tol * scale`` (``>= -tol * scale`` with ``semidefinite``; ``> above``
+    when ``above`` is given). Raises ``error`` (default
+    [``GainConditionError``][ambient.GainConditionError]) saying which, with the eigenvalues.
+    """
     scale = max(1.0, float(np.max(np.abs(m))))
-    if asym > 1e-10 * scale:
-        raise GainConditionError(
-            f"{name} must be symmetric; max |{name} - {name}^T| = {asym:.3g}."
-        )
+    asym = float(np.max(np.abs(m - m.T)))
+    extra = f" {context}" if context else ""
+    if not asym <= 1e-10 * scale:
+        raise error(f"{name} must be symmetric; max |{name} - {name}^T| = {asym:.3g}.{extra}")
     eig = np.linalg.eigvalsh(0.5 * (m + m.T))
-    if eig[0] <= tol * scale:
-        raise GainConditionError(
-            f"{name} must be positive definite; its eigenvalues are {_fmt(eig)}."
-        )
+    if above is not None:
+        bad, what = eig[0] <= above, f"symmetric with eigenvalues > {above:g}"
+    elif semidefinite:
+        bad, what = eig[0] < -tol * scale, "positive semi-definite"
+    else:
+        bad, what = eig[0] <= tol * scale, "positive definite"
+    if bad:
+        raise error(f"{name} must be {what}; its eigenvalues are {_fmt(eig)}.{extra}")
+    return eig
 
 
 def check_hurwitz(name: str, m: np.ndarray, *, what: str = "") -> np.ndarray:

@@ -145,5 +145,12 @@ def test_sphere_helpers():
         sphere.check(np.array([0.0, 0.0, 1.1]))
     with pytest.raises(ambient.ShapeError, match=r"shape \(3,\), got shape \(2,\)"):
         sphere.project(np.ones(2))
-    with pytest.raises(ambient.GainConditionError, match="length, mass > 0"):
+    # Physical parameters are arguments, not gains (issue 15): ArgumentError, never
+    # GainConditionError.
+    with pytest.raises(
+        ambient.ArgumentError, match=r"length must be a finite number > 0, got 0.0"
+    ):
         ambient.spherical_pendulum.system(length=0.0)
+    with pytest.raises(ambient.ArgumentError, match=r"gravity must be a finite number >= 0") as e:
+        ambient.spherical_pendulum.system(gravity=-1.0)
+    assert not isinstance(e.value, ambient.GainConditionError)

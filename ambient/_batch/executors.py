@@ -10,6 +10,7 @@ import os
 from collections import deque
 from concurrent.futures import ThreadPoolExecutor
 
+from .._errors import ArgumentTypeError, MissingDependencyError
 from .chunk import solve_chunk
 
 
@@ -34,11 +35,30 @@ def run_local(specs, todo, padded, finish):
             finish(j, future.result())
 
 
+def check_client(client) -> None:
+    """``client`` must be ``None``, a scheduler address (``str``) or a
+    ``dask.distributed.Client``; an [``ArgumentTypeError``][ambient.ArgumentTypeError] otherwise
+    (checked before anything runs, so a wrong object never fails halfway)."""
+    if client is None or isinstance(client, str):
+        return
+    try:
+        from dask.distributed import Client
+    except ImportError:  # pragma: no cover - depends on the environment
+        ok = False
+    else:
+        ok = isinstance(client, Client)
+    if not ok:
+        raise ArgumentTypeError(
+            f"client must be None, a scheduler address such as 'tcp://host:8786', or a "
+            f"dask.distributed.Client, got {type(client).__name__}."
+        )
+
+
 def run_dask(client, specs, todo, padded, finish):
     try:
         from dask.distributed import Client, as_completed
     except ImportError as e:  # pragma: no cover - depends on the environment
-        raise ImportError(
+        raise MissingDependencyError(
             "client=... needs dask.distributed: pip install 'ambient-control[dask]'."
         ) from e
     own = isinstance(client, str)

@@ -36,6 +36,7 @@ from jax import lax
 
 from .._core.controller import AbstractController
 from .._core.system import AbstractSystem
+from .._errors import FastPathWarning
 from .._simulation.simulate import solve_closed_loop_status
 from .._simulation.status import SUCCESS, solver_code
 
@@ -80,7 +81,7 @@ def enable_multi_output_fusion(*, quiet: bool = False) -> bool:
                 "enable_multi_output_fusion() came too late: JAX's CPU backend is already "
                 "running. Call it before the first JAX computation, or start Python with "
                 f"XLA_FLAGS=--xla_backend_extra_options={_FUSION}.",
-                RuntimeWarning,
+                FastPathWarning,
                 stacklevel=2,
             )
         return False
@@ -469,7 +470,7 @@ def _warn_once(reason: str) -> None:
         warnings.warn(
             f"ambient's fast batch path does not support the primitive {reason!r} in this "
             "closed loop; using the standard path (same results, slower).",
-            RuntimeWarning,
+            FastPathWarning,
             stacklevel=3,
         )
 

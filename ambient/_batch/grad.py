@@ -29,7 +29,7 @@ from .._errors import ShapeError
 from .._simulation.options import SolveOptions
 from .._simulation.simulate import solve_closed_loop
 from .._simulation.solvers import RK4
-from .._validate import check_finite, shape_str
+from .._validate import check_finite, positive_int, positive_number, shape_str
 
 #: ``running_cost(t, x, u, x_ref, u_ref) -> scalar``, written for one time and one state.
 RunningCost = Callable[..., jax.Array]
@@ -111,7 +111,7 @@ class MonteCarloCost(eqx.Module):
       shrinks. Default 32 (``min`` with the number of steps); ``None``: ``log(n_steps)``.
 
     **Raises:** [``ShapeError``][ambient.ShapeError], [``NonFiniteError``][ambient.NonFiniteError],
-    ``ValueError`` on bad input.
+    [``ArgumentError``][ambient.ArgumentError] on bad input.
     """
 
     x0s: jax.Array  # (n_chunks, chunk, n), padded with copies of the last row
@@ -142,9 +142,7 @@ class MonteCarloCost(eqx.Module):
             raise ShapeError(f"x0s must have shape (N, n), N >= 1, got {shape_str(x0s.shape)}.")
         check_finite("x0s", x0s)
         n = x0s.shape[0]
-        size = n if chunk_size is None else int(chunk_size)
-        if not 1 <= size:
-            raise ValueError(f"chunk_size must be a positive integer, got {chunk_size!r}.")
+        size = n if chunk_size is None else positive_int("chunk_size", chunk_size)
         size = min(size, n)
         n_chunks = -(-n // size)
         pad = n_chunks * size - n
@@ -159,16 +157,9 @@ class MonteCarloCost(eqx.Module):
         # Exactly the steps taken (plus slack for rounding): the adjoint keeps
         # log(max_steps) checkpoints, and the cost of the backward pass grows with max_steps.
         self.max_steps = int(np.ceil(span / float(dt) * (1 + 1e-9))) + len(opts.ts) + 1
-        cw = float(control_weight)
-        if not (np.isfinite(cw) and cw >= 0):
-            raise ValueError(f"control_weight must be a number >= 0, got {control_weight!r}.")
-        self.control_weight = cw
+        self.control_weight = positive_number("control_weight", control_weight, allow_zero=True)
         if checkpoints is not None:
-            if isinstance(checkpoints, bool) or int(checkpoints) != checkpoints or checkpoints < 1:
-                raise ValueError(
-                    f"checkpoints must be a positive integer or None, got {checkpoints!r}."
-                )
-            checkpoints = min(int(checkpoints), self.max_steps)
+            checkpoints = min(positive_int("checkpoints", checkpoints), self.max_steps)
         self.checkpoints = checkpoints
         self.running_cost = running_cost
 

@@ -9,6 +9,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .._errors import ArgumentError
+from .._validate import check_choice, real_scalar
+
 if TYPE_CHECKING:
     from .result import BatchResult
 
@@ -27,13 +30,13 @@ def binomial_interval(
     **Returns:** ``(low, high)`` in ``[0, 1]``.
     """
     if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
-        raise ValueError(f"n must be a positive integer, got {n!r}.")
+        raise ArgumentError(f"n must be a positive integer, got {n!r}.")
     if isinstance(k, bool) or not isinstance(k, int | np.integer) or not 0 <= k <= n:
-        raise ValueError(f"k must be an integer in [0, n] = [0, {n}], got {k!r}.")
-    if not (0.0 < confidence < 1.0):
-        raise ValueError(f"confidence must lie strictly between 0 and 1, got {confidence!r}.")
-    if method not in _METHODS:
-        raise ValueError(f"method must be one of {list(_METHODS)}, got {method!r}.")
+        raise ArgumentError(f"k must be an integer in [0, n] = [0, {n}], got {k!r}.")
+    c = real_scalar("confidence", confidence, what="a number strictly between 0 and 1")
+    if not (0.0 < c < 1.0):
+        raise ArgumentError(f"confidence must lie strictly between 0 and 1, got {confidence!r}.")
+    check_choice("method", method, _METHODS)
     from scipy import stats  # lazy: scipy.stats costs ~0.5 s of every `import ambient`
 
     ci = stats.binomtest(int(k), int(n)).proportion_ci(

@@ -25,19 +25,28 @@ from tqdm.auto import tqdm
 
 from .._core.controller import AbstractController
 from .._core.system import AbstractSystem
-from .._errors import AmbientWarning, ArgumentError, ArgumentTypeError, ShapeError, SweepFileError
+from .._errors import (
+    AmbientWarning,
+    ArgumentError,
+    ArgumentTypeError,
+    ShapeError,
+    SweepFileError,
+    SweepNotFoundError,
+)
 from .._simulation.options import SolveOptions
 from .._simulation.stability import check_initial_states
 from .._validate import (
     as_real_array,
+    check_bool,
     check_finite,
+    check_optional_bool,
     describe,
     positive_int,
     positive_number,
     shape_str,
 )
 from .chunk import BatchSpec, stack_modules
-from .executors import run_dask, run_local
+from .executors import check_client, run_dask, run_local
 from .fast import multi_output_fusion_enabled
 from .result import BatchResult
 from .states import SampledStates
@@ -165,8 +174,10 @@ def simulate_batch(
             )
     chunk_size = positive_int("chunk_size", chunk_size)
     threshold = positive_number("threshold", threshold)
-    if not isinstance(history, bool | np.bool_):
-        raise ArgumentTypeError(f"history must be True or False, got {describe(history)}.")
+    history = check_bool("history", history)
+    progress = check_optional_bool("progress", progress)
+    fast = check_optional_bool("fast", fast)
+    check_client(client)
     if on_chunk is not None and not callable(on_chunk):
         raise ArgumentTypeError(f"on_chunk must be callable or None, got {describe(on_chunk)}.")
     names = list(first_system.metrics(states.first, first_controller.reference(opts.ts[0])[0]))
@@ -328,14 +339,15 @@ def load_batch(directory: str | os.PathLike) -> BatchResult:
 
     Every chunk is checked against the row range and SHA-256 that the manifest records.
 
-    **Raises:** ``FileNotFoundError`` when the manifest or a chunk is missing;
+    **Raises:** [``SweepNotFoundError``][ambient.SweepNotFoundError] (also a
+    ``FileNotFoundError``) when the manifest or a chunk is missing;
     [``SweepFileError``][ambient.SweepFileError] naming the file when the manifest cannot be read
     or a chunk fails its checks.
     """
     directory = Path(directory)
     path = directory / MANIFEST
     if not path.exists():
-        raise FileNotFoundError(f"No sweep manifest {path}.")
+        raise SweepNotFoundError(f"No sweep manifest {path}.")
     params = read_manifest(path)["params"]
     try:
         n_chunks = -(-int(params["n_trajectories"]) // int(params["chunk_size"]))
@@ -348,7 +360,7 @@ def load_batch(directory: str | os.PathLike) -> BatchResult:
     chunks = load_chunks(directory, n_chunks)
     missing = [i for i in range(n_chunks) if i not in chunks]
     if missing:
-        raise FileNotFoundError(
+        raise SweepNotFoundError(
             f"The sweep in {directory} is unfinished: {len(missing)} of {n_chunks} chunks "
             f"missing (first: {Store.chunk_name(missing[0])}). Rerun it to resume."
         )

@@ -30,8 +30,8 @@ from .._design.feedback import StateFeedback
 from .._design.linear_system import LinearSystem
 from .._design.lqr import lqr
 from .._design.lqr_grad import lqr_gain
-from .._errors import GainConditionError, ShapeError
-from .._validate import format_values
+from .._errors import ArgumentTypeError, GainConditionError, ShapeError
+from .._validate import check_symmetric_positive_definite, format_values, positive_int
 from .grad import MonteCarloCost
 
 # -- maps from unconstrained parameters onto constrained sets ---------------------------------
@@ -52,12 +52,9 @@ def spd_inverse(name: str, M, eps: float) -> np.ndarray:
     every eigenvalue above ``eps``.
     """
     M = np.asarray(M, dtype=np.float64)
-    eig = np.linalg.eigvalsh(0.5 * (M + M.T))
-    if np.max(np.abs(M - M.T)) > 1e-10 * max(1.0, np.max(np.abs(M))) or eig[0] <= eps:
-        raise GainConditionError(
-            f"{name} must be symmetric with eigenvalues > eps = {eps:g} to start the SPD "
-            f"parametrization L L^T + eps I; its eigenvalues are {format_values(eig)}."
-        )
+    check_symmetric_positive_definite(
+        name, M, above=eps, context="(to start the SPD parametrization L L^T + eps I)"
+    )
     return np.linalg.cholesky(0.5 * (M + M.T) - eps * np.eye(M.shape[0]))
 
 
@@ -205,7 +202,7 @@ class LQRWeights(Parametrization):
 
 def _state_feedback(controller) -> StateFeedback:
     if not isinstance(controller, StateFeedback):
-        raise TypeError(
+        raise ArgumentTypeError(
             f"LQRWeights tunes the gain of an ambient.StateFeedback, got "
             f"{type(controller).__name__}."
         )
@@ -282,10 +279,9 @@ def tune(
     seen.
 
     **Raises:** what the parametrization raises for starting gains outside its set;
-    ``ValueError`` for ``steps < 1``.
+    [``ArgumentError``][ambient.ArgumentError] for ``steps < 1``.
     """
-    if isinstance(steps, bool) or int(steps) != steps or steps < 1:
-        raise ValueError(f"steps must be a positive integer, got {steps!r}.")
+    steps = positive_int("steps", steps)
     opt = optax.adam(learning_rate) if optimizer is None else optimizer
     opt = optax.apply_if_finite(opt, max_consecutive_errors=10**9)
     theta = parametrization.init(system, controller)

@@ -16,7 +16,7 @@ from collections.abc import Callable, Sequence
 import jax
 import jax.numpy as jnp
 
-from .._errors import ArgumentError, ArgumentTypeError, ShapeError
+from .._errors import ArgumentError, ArgumentTypeError, ShapeError, UnknownKeyError
 from .._validate import check_shape, shape_str
 from ..manifolds import so3, sphere
 
@@ -149,7 +149,7 @@ class StateLayout:
         for c in self.components:
             if c.name == name:
                 return c
-        raise KeyError(f"No component {name!r}; the state has {list(self.names)}.")
+        raise UnknownKeyError(f"No component {name!r}; the state has {list(self.names)}.")
 
     def slice(self, name: str) -> slice:
         """Where component ``name`` sits in the flat state."""
@@ -158,7 +158,7 @@ class StateLayout:
             if c.name == name:
                 return slice(start, start + c.size)
             start += c.size
-        raise KeyError(f"No component {name!r}; the state has {list(self.names)}.")
+        raise UnknownKeyError(f"No component {name!r}; the state has {list(self.names)}.")
 
     def describe(self) -> str:
         """``"(R (3, 3), Omega (3,))"``: the order and shapes, for error messages."""

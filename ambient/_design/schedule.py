@@ -17,8 +17,8 @@ import numpy as np
 
 from .._core.controller import AbstractStaticController
 from .._core.system import AbstractSystem
-from .._errors import ShapeError
-from .._validate import shape_str
+from .._errors import ArgumentError, ShapeError
+from .._validate import positive_int, positive_number, shape_str
 from .linearize import linearize
 from .lqr import lqr
 
@@ -73,16 +73,16 @@ class GainSchedule(AbstractStaticController):
                 f"n = {n}, m = {m}; got {shape_str(us.shape)} and {shape_str(Ks.shape)}."
             )
         if mode not in ("nearest", "blend"):
-            raise ValueError(f"mode must be 'nearest' or 'blend', got {mode!r}.")
-        if not (np.isfinite(width) and width > 0):
-            raise ValueError(f"width must be a positive number, got {width!r}.")
-        if not 0 <= int(target) < p:
-            raise ValueError(f"target must be an index in [0, {p}), got {target!r}.")
+            raise ArgumentError(f"mode must be 'nearest' or 'blend', got {mode!r}.")
+        width = positive_number("width", width)
+        target = positive_int("target", target, least=0)
+        if not target < p:
+            raise ArgumentError(f"target must be an index in [0, {p}), got {target!r}.")
         self.xs, self.us, self.Ks = jnp.asarray(xs), jnp.asarray(us), jnp.asarray(Ks)
         self.distance = distance
         self.mode = mode
-        self.width = float(width)
-        self.target = int(target)
+        self.width = width
+        self.target = target
 
     def distances(self, x) -> jax.Array:
         """``d(x, x_i)`` for every operating point, shape ``(p,)``."""

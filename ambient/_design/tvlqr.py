@@ -10,6 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._errors import SimulationError
+from .._validate import positive_int, time_span, tolerance
 from .checks import weight_matrix
 from .linearize import TrajectoryLinearization
 
@@ -91,7 +92,10 @@ def tvlqr(
     **Returns:** a [``TimeVaryingGain``][ambient.TimeVaryingGain]; pass it to
     [``TimeVaryingStateFeedback``][ambient.TimeVaryingStateFeedback].
 
-    **Raises:** [``GainConditionError``][ambient.GainConditionError] for bad weights;
+    **Raises:** [``GainConditionError``][ambient.GainConditionError] for bad weights
+    ([``ArgumentTypeError``][ambient.ArgumentTypeError] for complex ones);
+    [``ArgumentError``][ambient.ArgumentError] for a bad ``t_span``, ``num_points``, or a
+    tolerance ``rtol``/``atol`` that is not finite and positive;
     [``SimulationError``][ambient.SimulationError] when the Riccati integration fails.
     """
     lin = linearization
@@ -99,12 +103,10 @@ def tvlqr(
     Q = weight_matrix("Q", Q, n, definite=False)
     R = weight_matrix("R", R, m, definite=True)
     Q_final = Q if Q_final is None else weight_matrix("Q_final", Q_final, n, definite=False)
-    t0, t1 = (float(t) for t in t_span)
-    if not (np.isfinite(t0) and np.isfinite(t1) and t0 < t1):
-        raise ValueError(f"t_span must be (t0, t1) with t0 < t1, got {t_span!r}.")
-    if int(num_points) < 2:
-        raise ValueError(f"num_points must be >= 2, got {num_points!r}.")
-    ts = np.linspace(t0, t1, int(num_points))
+    t0, t1 = time_span("t_span", t_span)
+    num_points = positive_int("num_points", num_points, least=2)
+    rtol, atol = tolerance("rtol", rtol), tolerance("atol", atol)
+    ts = np.linspace(t0, t1, num_points)
     ys, ok = _solve_riccati(
         lin,
         jnp.asarray(Q),

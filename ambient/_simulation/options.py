@@ -12,7 +12,14 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._errors import ArgumentError, ArgumentTypeError, ShapeError
-from .._validate import as_real_array, check_finite, positive_int, positive_number, shape_str
+from .._validate import (
+    as_real_array,
+    check_bool,
+    check_finite,
+    positive_int,
+    positive_number,
+    shape_str,
+)
 from .solvers import RK4
 
 
@@ -119,11 +126,8 @@ class SolveOptions:
             "manifold_tol", manifold_tol, allow_zero=True, allow_none=True
         )
         drift_tol = positive_number("drift_tol", drift_tol, allow_zero=True, allow_none=True)
-        if not isinstance(check_step, bool | np.bool_):
-            raise ArgumentTypeError(f"check_step must be True or False, got {check_step!r}.")
-        return cls(
-            ts, solver, dt, rtol, atol, max_steps, manifold_tol, drift_tol, bool(check_step)
-        )
+        check_step = check_bool("check_step", check_step)
+        return cls(ts, solver, dt, rtol, atol, max_steps, manifold_tol, drift_tol, check_step)
 
     @property
     def stepsize_controller(self) -> diffrax.AbstractStepSizeController:

@@ -15,7 +15,7 @@ import jax.numpy as jnp
 from .._core.controller import AbstractController
 from .._core.system import AbstractSystem
 from .._errors import ArgumentTypeError, SimulationError
-from .._validate import describe
+from .._validate import check_bool, describe
 from .options import SolveOptions
 from .stability import check_initial_states
 from .status import SUCCESS, solver_code
@@ -185,6 +185,7 @@ def simulate(
         drift_tol=drift_tol,
         check_step=check_step,
     )
+    throw = check_bool("throw", throw)
     x0 = system.check_state(x0, opts.manifold_tol)
     check_initial_states(system, False, x0[None], opts, name=lambda i: "x0", row=lambda i: system)
     ts = opts.ts

@@ -12,6 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._core.layout import StateLayout
+from .._errors import UnknownKeyError
 from .status import FAILURE_CODES, FAILURE_NAMES, SUCCESS, classify
 
 
@@ -170,7 +171,7 @@ class Trajectory:
         names = self.layout.names
         missing = [c for c in columns if c not in self.metrics and c not in names]
         if missing:
-            raise KeyError(
+            raise UnknownKeyError(
                 f"Unknown columns {missing}; metrics: {list(self.metrics)}, state "
                 f"components: {list(names)}."
             )

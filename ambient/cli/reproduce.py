@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from .._errors import UnknownKeyError
 from .._simulation.simulate import simulate
 from .._simulation.trajectory import Trajectory
 from ..models.rigid_body.paper import (
@@ -41,7 +42,9 @@ def reproduce(which: str, out: str | Path, *, n: int = 500, seed: int = 0) -> li
     from .. import plot
 
     if which not in EXPERIMENTS:
-        raise ValueError(f"Unknown experiment {which!r}; choose from {', '.join(EXPERIMENTS)}.")
+        raise UnknownKeyError(
+            f"Unknown experiment {which!r}; choose from {', '.join(EXPERIMENTS)}."
+        )
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     if which == "quadrotor":

@@ -21,7 +21,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._errors import ArgumentError, ArgumentTypeError
+from .._errors import ArgumentError, ArgumentTypeError, FileAccessError, MissingDependencyError
 from ..manifolds import so3
 from ..models.rigid_body import control as rb
 
@@ -140,8 +140,9 @@ def _coerce(key: str, value, source: str):
 def load_config(path: str | Path) -> dict[str, Any]:
     """Read a sweep configuration from a TOML file: a flat table of known option names.
 
-    **Raises:** ``ValueError`` with a one-line message for a syntax error, an unknown key or
-    a value of the wrong type; ``OSError`` when the file cannot be read.
+    **Raises:** [``ArgumentError``][ambient.ArgumentError] with a one-line message for a syntax
+    error, an unknown key or a value of the wrong type;
+    [``FileAccessError``][ambient.FileAccessError] (an ``OSError``) when the file cannot be read.
     """
     path = Path(path)
     try:
@@ -150,7 +151,7 @@ def load_config(path: str | Path) -> dict[str, Any]:
     except tomllib.TOMLDecodeError as e:
         raise ArgumentError(f"{path}: invalid TOML: {e}") from None
     except OSError as e:
-        raise OSError(f"cannot read the config file {path}: {e.strerror}") from None
+        raise FileAccessError(f"cannot read the config file {path}: {e.strerror}") from None
     unknown = sorted(set(data) - set(OPTIONS))
     if unknown:
         raise ArgumentError(
@@ -267,7 +268,7 @@ def _run(o: Mapping[str, Any], progress: bool | None):
         try:
             import dask.distributed  # noqa: F401
         except ImportError:
-            raise ValueError(
+            raise MissingDependencyError(
                 "'dask' needs dask.distributed: pip install 'ambient-control[dask]'."
             ) from None
     system, controller = _build(o)

@@ -11,13 +11,14 @@ from typing import Any
 import numpy as np
 
 from .._design.linear_system import LinearSystem
+from .._errors import ArgumentError, MissingDependencyError
 
 
 def _control() -> Any:
     try:
         import control
     except ImportError as e:  # pragma: no cover - depends on the environment
-        raise ImportError(
+        raise MissingDependencyError(
             'ambient.interop.python_control needs python-control: pip install "ambient-control[control]".'
         ) from e
     return control
@@ -41,5 +42,5 @@ def from_statespace(statespace, x0=None, u0=None) -> LinearSystem:
     (its ``C`` and ``D`` are dropped). ``x0``, ``u0``: the operating point (default zero)."""
     dt = getattr(statespace, "dt", 0)
     if dt not in (0, None):
-        raise ValueError(f"Only continuous-time systems convert (dt = 0); got dt = {dt!r}.")
+        raise ArgumentError(f"Only continuous-time systems convert (dt = 0); got dt = {dt!r}.")
     return LinearSystem(np.asarray(statespace.A), np.asarray(statespace.B), x0, u0)

@@ -12,37 +12,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._validate import concrete_matrix
+from .._validate import concrete_matrix, positive_int, positive_number, random_key
 from . import so3
-
-
-def _key(key) -> jax.Array:
-    if isinstance(key, bool):
-        raise TypeError(f"key must be a jax.random key or an int seed, got {key!r}.")
-    if isinstance(key, int | np.integer):
-        return jax.random.PRNGKey(int(key))
-    key = jnp.asarray(key)
-    if key.shape != (2,) or key.dtype != jnp.uint32:
-        raise TypeError(
-            "key must be a jax.random key (jax.random.PRNGKey(seed)) or an int seed, got an "
-            f"array of shape {key.shape} and dtype {key.dtype}."
-        )
-    return key
-
-
-def _count(n) -> int:
-    if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
-        raise ValueError(f"n must be a positive integer, got {n!r}.")
-    return int(n)
-
-
-def _positive(name: str, value, *, allow_zero: bool = False) -> float:
-    value = float(value)
-    ok = np.isfinite(value) and (value >= 0 if allow_zero else value > 0)
-    if not ok:
-        bound = ">= 0" if allow_zero else "> 0"
-        raise ValueError(f"{name} must be a finite number {bound}, got {value!r}.")
-    return value
 
 
 @functools.partial(jax.jit, static_argnums=1)
@@ -55,7 +26,8 @@ def sample_rotations(key, n: int) -> np.ndarray:
 
     The angle of a uniform rotation has density ``(1 - cos t) / pi`` on ``[0, pi]``.
     """
-    return np.asarray(_rotations(_key(key), _count(n)))
+    n = positive_int("n", n)
+    return np.asarray(_rotations(random_key(key), n))
 
 
 @functools.partial(jax.jit, static_argnums=(1, 2))
@@ -70,9 +42,8 @@ def _ball(key, n, dim):
 def sample_ball(key, n: int, radius: float, dim: int = 3, center=None) -> np.ndarray:
     """``n`` points uniform in the ball ``||v - center|| <= radius`` of R^``dim``, shape
     ``(n, dim)``. ``center`` has shape ``(dim,)`` (default the origin)."""
-    n = _count(n)
-    radius = _positive("radius", radius)
-    if isinstance(dim, bool) or not isinstance(dim, int | np.integer) or dim < 1:
-        raise ValueError(f"dim must be a positive integer, got {dim!r}.")
+    n = positive_int("n", n)
+    radius = positive_number("radius", radius, what="a finite number > 0")
+    dim = positive_int("dim", dim)
     c = np.zeros(dim) if center is None else concrete_matrix("center", center, (dim,))
-    return radius * np.asarray(_ball(_key(key), n, int(dim))) + c
+    return radius * np.asarray(_ball(random_key(key), n, dim)) + c

@@ -12,10 +12,8 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
-from .._errors import ArgumentError
-from .._validate import real_scalar
+from .._validate import positive_number
 from ..manifolds import so3
 
 #: ``R^T R - I`` is symmetric: six independent entries.
@@ -54,7 +52,4 @@ def explain(R, tol: float) -> str:
 def check_gain(k_e) -> jax.Array:
     """``k_e`` as a 0-d array (so a new value reuses a compilation); an
     [``ArgumentError``][ambient.ArgumentError] unless it is a finite real number ``>= 0``."""
-    value = real_scalar("k_e", k_e, what="a finite number >= 0")
-    if not np.isfinite(value) or value < 0:
-        raise ArgumentError(f"k_e must be a finite number >= 0, got {k_e!r}.")
-    return jnp.asarray(value)
+    return jnp.asarray(positive_number("k_e", k_e, allow_zero=True, what="a finite number >= 0"))

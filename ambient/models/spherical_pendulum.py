@@ -17,8 +17,7 @@ import jax.numpy as jnp
 
 from .._core.constrained import ConstrainedSystem
 from .._core.layout import Component, StateLayout
-from .._errors import GainConditionError
-from .._validate import check_shape
+from .._validate import check_shape, positive_number
 
 #: ``(q (3,), dq (3,))``; distances are ambient (Euclidean), as for any ConstrainedSystem.
 LAYOUT = StateLayout((Component.euclidean("q", 3), Component.euclidean("dq", 3)))
@@ -76,10 +75,9 @@ def system(
     [``ConstrainedSystem``][ambient.ConstrainedSystem] (a scalar ``>= 0`` or a 2x2
     positive-definite matrix).
     """
-    g, l, m = float(gravity), float(length), float(mass)
-    if not (g >= 0 and l > 0 and m > 0):
-        raise GainConditionError(
-            f"gravity must be >= 0 and length, mass > 0; got {g!r}, {l!r}, {m!r}."
-        )
+    # Physical parameters, not gains: ArgumentError (NaN and booleans refused too).
+    g = positive_number("gravity", gravity, allow_zero=True, what="a finite number >= 0")
+    l = positive_number("length", length, what="a finite number > 0")
+    m = positive_number("mass", mass, what="a finite number > 0")
     dynamics = _PendulumDynamics(jnp.asarray(g), jnp.asarray(l), jnp.asarray(m))
     return ConstrainedSystem(dynamics, 6, 3, constraint, gain, manifold_dim=4, layout=LAYOUT)

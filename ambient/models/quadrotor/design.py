@@ -26,6 +26,7 @@ from ..._design.linear_system import LinearSystem
 from ..._design.linearize import linearize
 from ..._design.lqr import lqr
 from ..._design.tvlqr import tvlqr
+from ..._validate import positive_number
 from .model import Quadrotor, hover_state
 from .reference import FlatReference
 
@@ -54,8 +55,7 @@ def default_weights(
         ("rate", rate),
         ("rotor_thrust", rotor_thrust),
     ):
-        if not (np.isfinite(v) and v > 0):
-            raise ValueError(f"{name} must be a positive number, got {v!r}.")
+        positive_number(name, v)
     scales = [position] * 3 + [velocity] * 3 + [attitude] * 9 + [rate] * 3
     Q = np.diag(1.0 / np.square(scales))
     A_inv = np.linalg.inv(np.asarray(quadrotor.allocation()))

@@ -21,23 +21,18 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 from ..._core.controller import AbstractStaticController
 from ..._errors import GainConditionError
+from ..._validate import positive_number
 from ...manifolds import so3
 from .model import E3, Quadrotor, attitude_error, unpack_state
 from .reference import FlatReference, frame_from_thrust_axis
 
 
 def _gain(name: str, value) -> jax.Array:
-    try:
-        k = float(value)
-    except (TypeError, ValueError):
-        raise GainConditionError(f"{name} must be a positive number, got {value!r}.") from None
-    if not (np.isfinite(k) and k > 0):
-        raise GainConditionError(f"{name} must be a positive number, got {value!r}.")
-    return jnp.asarray(k)
+    # Lee's theorem needs every gain positive: its condition, so GainConditionError.
+    return jnp.asarray(positive_number(name, value, error=GainConditionError))
 
 
 class LeeController(AbstractStaticController):

@@ -28,7 +28,12 @@ import numpy as np
 
 from ..._core.layout import Component, StateLayout, safe_norm
 from ..._core.system import AbstractSystem
-from ..._validate import check_shape, check_symmetric_positive_definite, concrete_matrix
+from ..._validate import (
+    check_shape,
+    check_symmetric_positive_definite,
+    concrete_matrix,
+    positive_number,
+)
 from ...manifolds import so3
 from .. import _attitude
 
@@ -74,18 +79,8 @@ def allocation_matrix(arm: float = LEE_ARM, c_tau_f: float = LEE_C_TAU_F) -> np.
 
     with ``d`` the arm length and ``c = c_tau_f`` the rotor's torque-to-thrust ratio.
     """
-    d, c = float(arm), float(c_tau_f)
+    d, c = positive_number("arm", arm), positive_number("c_tau_f", c_tau_f)
     return np.array([[1.0, 1.0, 1.0, 1.0], [0.0, -d, 0.0, d], [d, 0.0, -d, 0.0], [-c, c, -c, c]])
-
-
-def _positive(name: str, value) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a positive number, got {value!r}.") from None
-    if not (np.isfinite(v) and v > 0):
-        raise ValueError(f"{name} must be a positive number, got {value!r}.")
-    return v
 
 
 class Quadrotor(AbstractSystem):
@@ -113,7 +108,8 @@ class Quadrotor(AbstractSystem):
       thrust included; or a positive per-rotor limit, so each rotor gives
       ``0 <= f_i <= f_max``.
 
-    **Raises:** ``ValueError`` naming a bad parameter;
+    **Raises:** [``ArgumentError``][ambient.ArgumentError] naming a bad parameter
+    ([``ArgumentTypeError``][ambient.ArgumentTypeError] for a boolean or a non-number);
     [``GainConditionError``][ambient.GainConditionError] for an inertia that is not symmetric
     positive definite.
     """
@@ -146,19 +142,17 @@ class Quadrotor(AbstractSystem):
         inertia = LEE_INERTIA if inertia is None else inertia
         inertia = concrete_matrix("inertia", inertia, (3, 3))
         check_symmetric_positive_definite("inertia", inertia)
-        g = float(gravity)
-        if not (np.isfinite(g) and g >= 0):
-            raise ValueError(f"gravity must be a finite number >= 0, got {gravity!r}.")
-        self.mass = jnp.asarray(_positive("mass", mass))
+        g = positive_number("gravity", gravity, allow_zero=True, what="a finite number >= 0")
+        self.mass = jnp.asarray(positive_number("mass", mass))
         self.inertia = jnp.asarray(inertia)
         self.gravity = jnp.asarray(g)
-        self.arm = jnp.asarray(_positive("arm", arm))
-        self.c_tau_f = jnp.asarray(_positive("c_tau_f", c_tau_f))
+        self.arm = jnp.asarray(positive_number("arm", arm))
+        self.c_tau_f = jnp.asarray(positive_number("c_tau_f", c_tau_f))
         self.k_e = _attitude.check_gain(k_e)
         limited = f_max is not None
         self.rotor_limits = jnp.asarray(limited)
         self.f_min = jnp.asarray(0.0 if limited else -np.inf)
-        self.f_max = jnp.asarray(_positive("f_max", f_max) if limited else np.inf)
+        self.f_max = jnp.asarray(positive_number("f_max", f_max) if limited else np.inf)
         self.state_dim, self.input_dim = 18, 4
 
     # -- the manifold: the rigid body's SO(3) part ---------------------------------------

@@ -27,7 +27,9 @@ from ..._batch.report import binomial_interval
 from ..._batch.result import BatchResult
 from ..._batch.sweep import simulate_batch
 from ..._core.controller import AbstractController
+from ..._errors import ArgumentError, UnknownKeyError
 from ..._simulation.solvers import RK4
+from ..._validate import positive_int, positive_number, random_key
 from ...manifolds.sampling import sample_ball, sample_rotations
 from .design import hover_lqr, tracking_tvlqr
 from .lee import LeeController
@@ -52,7 +54,8 @@ SCENARIOS = ("nominal", "rotor_limits", "mismatch", "k_e=0")
 def sample_initial_states(key, n: int, *, rate_radius: float = RATE_RADIUS) -> np.ndarray:
     """``n`` states at rest at the origin with ``R`` uniform on SO(3) and ``Omega`` uniform
     in the ball of radius ``rate_radius`` (rad/s). **Returns:** shape ``(n, 18)``."""
-    k_R, k_W = jax.random.split(jax.random.PRNGKey(key) if isinstance(key, int) else key)
+    n = positive_int("n", n)
+    k_R, k_W = jax.random.split(random_key(key))
     Rs = jnp.asarray(sample_rotations(k_R, n))
     Ws = jnp.asarray(sample_ball(k_W, n, rate_radius))
     z = jnp.zeros(3)
@@ -62,9 +65,11 @@ def sample_initial_states(key, n: int, *, rate_radius: float = RATE_RADIUS) -> n
 def sample_mismatched_plants(key, n: int, spread: float = MISMATCH, **kwargs) -> list[Quadrotor]:
     """``n`` plants whose mass and principal moments are Lee's times independent factors uniform in
     ``[1 - spread, 1 + spread]``; ``kwargs`` go to [``Quadrotor``][ambient.quadrotor.Quadrotor]."""
-    if not (0 <= spread < 1):
-        raise ValueError(f"spread must lie in [0, 1), got {spread!r}.")
-    k = jax.random.PRNGKey(key) if isinstance(key, int) else key
+    spread = positive_number("spread", spread, allow_zero=True, what="a number in [0, 1)")
+    if not spread < 1:
+        raise ArgumentError(f"spread must lie in [0, 1), got {spread!r}.")
+    n = positive_int("n", n)
+    k = random_key(key)
     f = np.asarray(jax.random.uniform(k, (n, 4), minval=1 - spread, maxval=1 + spread))
     moments = np.diag(LEE_INERTIA)
     return [Quadrotor(LEE_MASS * fi[0], np.diag(moments * fi[1:]), **kwargs) for fi in f]
@@ -83,7 +88,7 @@ def hover_controllers(model: Quadrotor, names=CONTROLLERS) -> dict:
         elif name == "tvlqr":
             out[name] = tracking_tvlqr(model, ref, (0.0, TVLQR_HORIZON))
         else:
-            raise ValueError(f"Unknown controller {name!r}; choose from {list(CONTROLLERS)}.")
+            raise UnknownKeyError(f"Unknown controller {name!r}; choose from {list(CONTROLLERS)}.")
     return out
 
 
@@ -96,7 +101,7 @@ def _plants(scenario: str, n: int, seed: int):
         return sample_mismatched_plants(seed + 1, n)
     if scenario == "k_e=0":
         return Quadrotor(k_e=0.0)
-    raise ValueError(f"Unknown scenario {scenario!r}; choose from {list(SCENARIOS)}.")
+    raise UnknownKeyError(f"Unknown scenario {scenario!r}; choose from {list(SCENARIOS)}.")
 
 
 def median_interval(values, confidence: float = 0.95) -> tuple[float, float, float]:
@@ -216,9 +221,7 @@ def monte_carlo_comparison(
 
     **Returns:** a [``MonteCarloComparison``][ambient.quadrotor.MonteCarloComparison].
     """
-    if isinstance(n, bool) or int(n) != n or n < 1:
-        raise ValueError(f"n must be a positive integer, got {n!r}.")
-    n = int(n)
+    n = positive_int("n", n)
     x0s = sample_initial_states(seed, n, rate_radius=rate_radius)
     ts = np.linspace(0.0, float(t1), int(save_points))
     ctrls = hover_controllers(Quadrotor(), controllers)

@@ -22,6 +22,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..._errors import ArgumentError
 from ..._simulation.simulate import simulate
 from ..._simulation.trajectory import Trajectory
 from ...manifolds import so3
@@ -58,7 +59,7 @@ def case2_initial_attitude() -> tuple[np.ndarray, str]:
 
 def _check_case(case: int) -> int:
     if case not in CASES:
-        raise ValueError(f"case must be 1 or 2 (Lee 2010's two cases), got {case!r}.")
+        raise ArgumentError(f"case must be 1 or 2 (Lee 2010's two cases), got {case!r}.")
     return case
 
 

@@ -12,8 +12,16 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..._validate import check_symmetric_positive_definite, concrete_matrix
-from ...manifolds.sampling import _count, _key, _positive, sample_ball, sample_rotations
+from ..._errors import ArgumentError
+from ..._validate import (
+    as_real_array,
+    check_symmetric_positive_definite,
+    concrete_matrix,
+    positive_int,
+    positive_number,
+    random_key,
+)
+from ...manifolds.sampling import sample_ball, sample_rotations
 
 
 @functools.partial(jax.jit, static_argnums=1)
@@ -22,13 +30,13 @@ def _normal(key, shape):
 
 
 def _bounds(name: str, value) -> np.ndarray:
-    arr = np.asarray(value, dtype=np.float64)
+    arr = np.asarray(as_real_array(name, value), dtype=np.float64)
     if arr.ndim == 0:
         arr = np.full(3, float(arr))
     if arr.shape != (3,):
-        raise ValueError(f"{name} must be a number or have shape (3,), got shape {arr.shape}.")
+        raise ArgumentError(f"{name} must be a number or have shape (3,), got shape {arr.shape}.")
     if not np.all(np.isfinite(arr)) or np.any(arr <= 0):
-        raise ValueError(f"{name} must hold finite positive moments, got {arr.tolist()}.")
+        raise ArgumentError(f"{name} must hold finite positive moments, got {arr.tolist()}.")
     return arr
 
 
@@ -39,18 +47,20 @@ def sample_principal_moments(key, n: int, low, high) -> np.ndarray:
 
     ``low`` and ``high`` are numbers or shape ``(3,)``, with ``0 < low <= high``.
     """
-    n = _count(n)
+    n = positive_int("n", n)
     low, high = _bounds("low", low), _bounds("high", high)
     if np.any(low > high):
-        raise ValueError(f"low must be <= high, got low = {low.tolist()}, high = {high.tolist()}.")
+        raise ArgumentError(
+            f"low must be <= high, got low = {low.tolist()}, high = {high.tolist()}."
+        )
     for i in range(3):
         j, k = [a for a in range(3) if a != i]
         if low[i] > high[j] + high[k]:
-            raise ValueError(
+            raise ArgumentError(
                 f"No inertia in the box satisfies the triangle inequality: low[{i}] = "
                 f"{low[i]:g} > high[{j}] + high[{k}] = {high[j] + high[k]:g}."
             )
-    key = _key(key)
+    key = random_key(key)
     found: list[np.ndarray] = []
     have = 0
     for attempt in range(1000):
@@ -69,7 +79,7 @@ def sample_principal_moments(key, n: int, low, high) -> np.ndarray:
         have += int(ok.sum())
         if have >= n:
             return np.concatenate(found)[:n]
-    raise ValueError(
+    raise ArgumentError(
         f"The box low = {low.tolist()}, high = {high.tolist()} has almost no inertias that "
         "satisfy the triangle inequality; widen it."
     )
@@ -79,7 +89,7 @@ def sample_inertia(key, n: int, low, high, *, rotate: bool = True) -> np.ndarray
     """``n`` inertia matrices ``Q diag(J) Q^T``, shape ``(n, 3, 3)``: principal moments ``J`` from
     [``sample_principal_moments``][ambient.rigid_body.sample_principal_moments] and, with
     ``rotate``, principal axes ``Q`` uniform on SO(3) (else ``Q = I``)."""
-    k_moments, k_axes = jax.random.split(_key(key))
+    k_moments, k_axes = jax.random.split(random_key(key))
     J = sample_principal_moments(k_moments, n, low, high)
     if not rotate:
         return np.stack([np.diag(j) for j in J])
@@ -92,13 +102,13 @@ def sample_inertia_near(key, n: int, nominal, spread: float) -> np.ndarray:
     ``N^(1/2) expm(spread S) N^(1/2)`` with ``S = (G + G^T) / sqrt(2)`` for a standard normal
     ``G`` (off-diagonal variance 1, diagonal 2). Always SPD; ``spread = 0`` returns
     ``nominal``. Shape ``(n, 3, 3)``."""
-    n = _count(n)
+    n = positive_int("n", n)
     nominal = concrete_matrix("nominal", nominal, (3, 3))
     check_symmetric_positive_definite("nominal", nominal)
-    spread = _positive("spread", spread, allow_zero=True)
+    spread = positive_number("spread", spread, allow_zero=True, what="a finite number >= 0")
     w, V = np.linalg.eigh(nominal)
     root = V @ np.diag(np.sqrt(w)) @ V.T
-    g = np.asarray(_normal(_key(key), (n, 3, 3)))
+    g = np.asarray(_normal(random_key(key), (n, 3, 3)))
     S = spread * (g + np.swapaxes(g, 1, 2)) / np.sqrt(2.0)
     ws, Vs = np.linalg.eigh(S)
     E = np.einsum("nij,nj,nkj->nik", Vs, np.exp(ws), Vs)
@@ -110,9 +120,11 @@ def sample_states(key, n: int, *, rate_radius: float = 0.0) -> np.ndarray:
     """``n`` rigid-body states, shape ``(n, 12)`` in the convention of
     [``pack_state``][ambient.rigid_body.pack_state]: ``R`` uniform on SO(3) and ``Omega`` uniform
     in the ball of radius ``rate_radius`` (zero rates when ``rate_radius = 0``)."""
-    n = _count(n)
-    rate_radius = _positive("rate_radius", rate_radius, allow_zero=True)
-    k_rot, k_rate = jax.random.split(_key(key))
+    n = positive_int("n", n)
+    rate_radius = positive_number(
+        "rate_radius", rate_radius, allow_zero=True, what="a finite number >= 0"
+    )
+    k_rot, k_rate = jax.random.split(random_key(key))
     R = sample_rotations(k_rot, n).reshape(n, 9)
     rates = sample_ball(k_rate, n, rate_radius) if rate_radius > 0 else np.zeros((n, 3))
     return np.concatenate([R, rates], axis=1)

@@ -38,7 +38,7 @@ from ..._batch.tune import (
     spd,
     spd_inverse,
 )
-from ..._errors import GainConditionError
+from ..._errors import ArgumentTypeError, GainConditionError
 from .control import _check_kp_kd, _pd_gains, _pid_gains, tracking_epsilon_bound
 
 
@@ -52,7 +52,7 @@ def epsilon_bound(k_P, K_D) -> jax.Array:
 def _fields(controller, names: tuple[str, ...]) -> None:
     missing = [n for n in names if not hasattr(controller, n)]
     if missing:
-        raise TypeError(
+        raise ArgumentTypeError(
             f"{type(controller).__name__} has no gain field(s) {missing}; this parametrization "
             f"tunes controllers with the fields {list(names)}."
         )
