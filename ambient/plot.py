@@ -233,7 +233,7 @@ def plot_quadrotor_case(comparison, *, title: str | None = None):
     both controllers), ``|x - x_d|``, ``|e_R|``, the total thrust and each controller's rotor
     thrusts against time.
 
-    **Arguments:** ``comparison``, an [``ambient.quadrotor.CaseComparison``][]. With rotor
+    **Arguments:** ``comparison``, an [``ambient.experiments.CaseComparison``][]. With rotor
     limits, the rotor panels show the thrust applied (solid) and commanded (dotted), with the
     limits as dashed lines. **Returns:** the ``Figure``.
     """
@@ -298,7 +298,7 @@ def plot_quadrotor_monte_carlo(mc, *, labels=None, title: str | None = None):
     runs) and the peak commanded rotor thrust (runs that did not diverge) against the initial
     angle.
 
-    **Arguments:** ``mc``, an [``ambient.quadrotor.MonteCarloComparison``][]; ``labels``,
+    **Arguments:** ``mc``, an [``ambient.experiments.MonteCarloComparison``][]; ``labels``,
     display names of the controllers. **Returns:** the ``Figure``.
     """
     scenarios = list(dict.fromkeys(s for s, _ in mc.results))

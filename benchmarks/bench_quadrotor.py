@@ -2,7 +2,7 @@
 
 Case: Lee's quadrotor ``ambient.quadrotor.Quadrotor()`` (``k_e = 1``, no rotor limits) at
 hover, from ``N`` states at rest at the origin with ``R(0)`` uniform on SO(3) and ``Omega(0)``
-uniform in the ball of radius 1 rad/s (``ambient.quadrotor.sample_initial_states``); classical
+uniform in the ball of radius 1 rad/s (``ambient.experiments.sample_initial_states``); classical
 RK4, ``dt = 0.005`` on ``[0, 10]`` (2000 steps). Controllers: Lee's geometric controller
 (``Omega_c``, ``dOmega_c`` by nested forward-mode autodiff) and the ambient LQR at hover.
 
@@ -35,8 +35,10 @@ import numpy as np
 from bench_pd_rk4 import Clock, load, machine_info
 
 import ambient
+import ambient.experiments
 
 Q = ambient.quadrotor
+EX = ambient.experiments
 T_END, DT = 10.0, 0.005
 N_STEPS = int(round(T_END / DT))
 SOLVE_IVP_KW = {"method": "RK45", "max_step": DT, "first_step": DT, "rtol": 1e-8, "atol": 1e-10}
@@ -89,7 +91,7 @@ def run_scipy(field, x0s):
 
 def bench(name, n, args):
     ctrl = CONTROLLERS[name]
-    x0s = Q.sample_initial_states(args.seed, n)
+    x0s = EX.sample_initial_states(args.seed, n)
     ts = np.array([0.0, T_END])
     rows, ref = [], {}
 

@@ -19,6 +19,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 import ambient
+import ambient.experiments
 import ambient.plot
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -194,7 +195,11 @@ def _exported(module: types.ModuleType) -> set[str]:
 
 
 def _namespaces() -> dict[str, types.ModuleType]:
-    out = {"ambient": ambient, "ambient.plot": ambient.plot}
+    out = {
+        "ambient": ambient,
+        "ambient.plot": ambient.plot,
+        "ambient.experiments": ambient.experiments,
+    }
     for name in _exported(ambient):
         obj = getattr(ambient, name)
         if isinstance(obj, types.ModuleType):

@@ -15,8 +15,10 @@ import numpy as np
 import pytest
 
 import ambient
+import ambient.experiments
 
 Q = ambient.quadrotor
+EX = ambient.experiments
 M, G = 4.34, 9.81
 J = np.diag([0.0820, 0.0845, 0.1377])
 D, C = 0.315, 8.004e-4
@@ -190,7 +192,7 @@ def test_bad_gains_and_references_are_named():
     with pytest.raises(ambient.ShapeError, match=r"position\(t\) must return shape \(3,\)"):
         Q.FlatReference(lambda t: jnp.zeros(2) + t, lambda t: jnp.ones(3), q)
     with pytest.raises(ValueError, match="case must be 1 or 2"):
-        Q.lee_setup(3)
+        EX.lee_setup(3)
 
 
 # -- the flat reference --------------------------------------------------------------------
@@ -200,7 +202,7 @@ TS = np.linspace(0.0, 10.0, 1001)
 @pytest.mark.parametrize("case", [1, 2])
 def test_flat_reference_satisfies_the_dynamics_to_1e_10(case):
     q = Q.Quadrotor()
-    lin = Q.case_reference(case, q).linearize(q, TS, tol=1e-10)  # raises above 1e-10
+    lin = EX.case_reference(case, q).linearize(q, TS, tol=1e-10)  # raises above 1e-10
     res = lin.residuals(TS)
     assert res["dynamics"].max() < 1e-10 and res["manifold"].max() < 1e-12
 
@@ -239,8 +241,8 @@ def test_reference_check_fails_for_another_mass():
 
 
 def test_case_2_starts_from_the_nearest_rotation():
-    R, note = Q.case2_initial_attitude()
-    printed = Q.CASE2_R0_PRINTED
+    R, note = EX.case2_initial_attitude()
+    printed = EX.CASE2_R0_PRINTED
     # Independent: the polar factor of the printed matrix, by NumPy's SVD.
     u, _, vt = np.linalg.svd(printed)
     np.testing.assert_allclose(R, u @ vt, atol=1e-14)
@@ -252,6 +254,6 @@ def test_case_2_starts_from_the_nearest_rotation():
 def test_median_interval_is_the_order_statistic_interval():
     # n = 10 at 95%: the classical distribution-free interval is (x_(2), x_(9)).
     v = np.array([5.0, 1.0, 9.0, 3.0, 7.0, 2.0, 8.0, 4.0, 6.0, 10.0])
-    med, lo, hi = Q.median_interval(v)
+    med, lo, hi = EX.median_interval(v)
     assert (med, lo, hi) == (5.5, 2.0, 9.0)
-    assert np.isnan(Q.median_interval([np.nan, 1.0])[1])
+    assert np.isnan(EX.median_interval([np.nan, 1.0])[1])

@@ -17,9 +17,11 @@ import numpy as np
 import pytest
 
 import ambient
+import ambient.experiments
 from ambient.cli import main
 
 Q = ambient.quadrotor
+EX = ambient.experiments
 M, G = 4.34, 9.81
 HEADER = "t,lee_err_x,lee_err_R,lee_thrust,ambient_err_x,ambient_err_R,ambient_thrust"
 
@@ -37,7 +39,7 @@ def out(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def limited_case_2():
-    return Q.run_case(2, f_max=M * G / 2)
+    return EX.run_case(2, f_max=M * G / 2)
 
 
 def _csv(path):
@@ -68,7 +70,7 @@ def test_case_1_lee_converges_by_t5_and_tv_lqr_by_t10(out):
 def test_case_2_lee_turns_over_with_negative_thrust_first(out):
     _, d = _csv(out / "quadrotor_case2.csv")
     t, lee_x, _, lee_f, amb_x, _, _ = d.T
-    R0, _ = Q.case2_initial_attitude()
+    R0, _ = EX.case2_initial_attitude()
     # f = -F . R e3 with F = -m g e3 at rest on target: f(0) = m g R_33(0) < 0.
     assert lee_f[0] == pytest.approx(M * G * R0[2, 2], rel=1e-12) and lee_f[0] < 0
     assert lee_f[-1] == pytest.approx(M * G, rel=1e-6)  # hovering upright at the end
@@ -124,7 +126,7 @@ def _vee(a):
 
 @pytest.mark.parametrize("case", [1, 2])
 def test_commanded_rate_and_its_derivative_match_finite_differences(out, case):
-    plant, ctrl, x0, ts = Q.lee_setup(case)  # the closed loop the fixture compiled
+    plant, ctrl, x0, ts = EX.lee_setup(case)  # the closed loop the fixture compiled
     traj = ambient.simulate(plant, ctrl, x0, ts)
     R_c, W_c, dW_c = (np.asarray(a) for a in _commanded(ctrl, jnp.asarray(ts), traj.xs))
     h = ts[1] - ts[0]
@@ -164,13 +166,13 @@ def _rk4_numpy(K, x_hover, u_hover, x0, dt, steps, every):
 
 
 def test_monte_carlo_records_the_peak_rotor_thrust_of_each_trajectory():
-    mc = Q.monte_carlo_comparison(
+    mc = EX.monte_carlo_comparison(
         4, seed=1, scenarios=("nominal",), controllers=("lqr",), t1=2.0, save_points=41
     )
     res = mc.results[("nominal", "lqr")]
     (row,) = mc.rows
     assert row.n == 4 and row.scenario == "nominal" and row.controller == "lqr"
-    x0s = Q.sample_initial_states(1, 4)
+    x0s = EX.sample_initial_states(1, 4)
     np.testing.assert_array_equal(res.x0, x0s)
     np.testing.assert_allclose(x0s[:, :6], 0.0)
     assert np.all(np.linalg.norm(x0s[:, 15:], axis=1) <= 1.0)

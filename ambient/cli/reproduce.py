@@ -15,7 +15,7 @@ import numpy as np
 
 from .._simulation.simulate import simulate
 from .._simulation.trajectory import Trajectory
-from ..models.rigid_body.paper import (
+from ..experiments.paper import (
     DRIFT_DT,
     DRIFT_TS,
     run_drift,
@@ -117,10 +117,10 @@ def reproduce_quadrotor(out: Path, *, rotor_limits: bool = True) -> list[Path]:
     ``t = 0, 0.01, ..., 10``.
     """
     from .. import plot
-    from ..models.quadrotor.design import hover_linearization
-    from ..models.quadrotor.model import Quadrotor
-    from ..models.quadrotor.montecarlo import F_MAX
-    from ..models.quadrotor.paper import LEE_TS, ambient_controller, case_reference, run_case
+    from ..experiments.lee_cases import LEE_TS, ambient_controller, case_reference, run_case
+    from ..experiments.montecarlo import F_MAX
+    from ..quadrotor.design import hover_linearization
+    from ..quadrotor.model import Quadrotor
 
     paths: list[Path] = []
     summary = []
@@ -174,13 +174,13 @@ def reproduce_quadrotor(out: Path, *, rotor_limits: bool = True) -> list[Path]:
 
 
 def reproduce_quadrotor_monte_carlo(out: Path, *, n: int = 500, seed: int = 0) -> list[Path]:
-    """The Monte-Carlo comparison ([``ambient.quadrotor.monte_carlo_comparison``][]) with
+    """The Monte-Carlo comparison ([``ambient.experiments.monte_carlo_comparison``][]) with
     ``n`` trajectories per controller and scenario: writes ``quadrotor_montecarlo.md`` (the
     table), ``.json`` (rows, per-angle fractions and settings), ``.npz`` (per trajectory:
     initial angle, status, recovery time, final ``err_x`` and drift, peak rotor thrust) and
     ``.png``."""
     from .. import plot
-    from ..models.quadrotor.montecarlo import (
+    from ..experiments.montecarlo import (
         CONTROLLER_LABELS,
         markdown_table,
         monte_carlo_comparison,

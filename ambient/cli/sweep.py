@@ -23,7 +23,7 @@ import numpy as np
 
 from .._errors import ArgumentError, ArgumentTypeError
 from ..manifolds import so3
-from ..models.rigid_body import control as rb
+from ..rigid_body import control as rb
 
 _PAPER_R0 = np.diag([-1.0, -1.0, 1.0])
 
@@ -171,8 +171,8 @@ def _options(overrides: Mapping[str, Any], source: str) -> dict[str, Any]:
 
 def _build(o: Mapping[str, Any]):
     """The system and controller named by the options."""
-    from ..models.rigid_body.model import RigidBody
-    from ..models.rigid_body.reference import paper_reference
+    from ..rigid_body.model import RigidBody
+    from ..rigid_body.reference import paper_reference
 
     R0 = _PAPER_R0 if o["target"] == "paper" else np.eye(3)
     law = CONTROLLERS[o["controller"]]

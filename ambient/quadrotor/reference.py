@@ -22,10 +22,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..._design.linearize import TrajectoryLinearization, linearize_along
-from ..._errors import ShapeError
-from ..._validate import concrete_matrix, shape_str
-from ...manifolds import so3
+from .._design.linearize import TrajectoryLinearization, linearize_along
+from .._errors import ShapeError
+from .._validate import concrete_matrix, shape_str
+from ..manifolds import so3
 from .model import E3, Quadrotor, pack_state
 
 

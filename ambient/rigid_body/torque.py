@@ -15,9 +15,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..._core.controller import AbstractController
-from ..._errors import ArgumentTypeError
-from ..._validate import check_symmetric_positive_definite, concrete_matrix
+from .._core.controller import AbstractController
+from .._errors import ArgumentTypeError
+from .._validate import check_symmetric_positive_definite, concrete_matrix
 from .model import AbstractRigidBody, _inertia_and_gain, gyroscopic, unpack_state
 
 

@@ -16,7 +16,7 @@ import numpy as np
 
 from .._errors import ArgumentError
 from .._validate import real_scalar
-from ..manifolds import so3
+from . import so3
 
 #: ``R^T R - I`` is symmetric: six independent entries.
 CODIMENSION = 6

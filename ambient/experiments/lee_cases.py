@@ -1,7 +1,7 @@
 """Lee 2010's two simulation cases, flown by Lee's controller and by the ambient designs.
 
 Each ``*_setup`` returns ``(system, controller, x0, ts)`` so tests and users can rerun or vary the
-exact experiment; [``run_case``][ambient.quadrotor.run_case] flies both controllers and collects
+exact experiment; [``run_case``][ambient.experiments.run_case] flies both controllers and collects
 what ``ambient reproduce quadrotor`` writes.
 
 - Case 1: ``x(0) = v(0) = Omega(0) = 0``, ``R(0) = I``, ``x_d = (0.4 t, 0.4 sin(pi t),
@@ -9,7 +9,7 @@ what ``ambient reproduce quadrotor`` writes.
   reference.
 - Case 2: recovery from nearly upside down, ``x_d = 0``, ``b1_d = e1``, ``Omega(0) = 0`` and
   ``R(0)`` the nearest rotation to Lee's printed matrix
-  ([``CASE2_R0_PRINTED``][ambient.quadrotor.CASE2_R0_PRINTED], which is 1.4e-5 off SO(3) in
+  ([``CASE2_R0_PRINTED``][ambient.experiments.CASE2_R0_PRINTED], which is 1.4e-5 off SO(3) in
   ``det``). Ambient: LQR at hover.
 """
 
@@ -22,13 +22,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..._simulation.simulate import simulate
-from ..._simulation.trajectory import Trajectory
-from ...manifolds import so3
-from .design import hover_lqr, tracking_tvlqr
-from .lee import LeeController
-from .model import Quadrotor, pack_state
-from .reference import FlatReference, hover_reference, lee_case1_reference
+from .._simulation.simulate import simulate
+from .._simulation.trajectory import Trajectory
+from ..manifolds import so3
+from ..quadrotor.design import hover_lqr, tracking_tvlqr
+from ..quadrotor.lee import LeeController
+from ..quadrotor.model import Quadrotor, pack_state
+from ..quadrotor.reference import FlatReference, hover_reference, lee_case1_reference
 
 #: Save grid of both cases: ``t = 0, 0.01, ..., 10``.
 LEE_TS = np.linspace(0.0, 10.0, 1001)
@@ -42,7 +42,7 @@ CASES = (1, 2)
 
 
 def case2_initial_attitude() -> tuple[np.ndarray, str]:
-    """The nearest rotation to [``CASE2_R0_PRINTED``][ambient.quadrotor.CASE2_R0_PRINTED], and a
+    """The nearest rotation to [``CASE2_R0_PRINTED``][ambient.experiments.CASE2_R0_PRINTED], and a
     sentence saying so."""
     printed = CASE2_R0_PRINTED
     R = np.asarray(so3.project(jnp.asarray(printed)))
@@ -94,11 +94,11 @@ def ambient_controller(case: int, *, k_e: float = 1.0):
 
 
 def ambient_setup(case: int, *, f_max: float | None = None, k_e: float = 1.0, controller=None):
-    """[``ambient_controller``][ambient.quadrotor.ambient_controller] on case 1 or 2:
+    """[``ambient_controller``][ambient.experiments.ambient_controller] on case 1 or 2:
     ``(system, controller, x0, ts)``.
 
     ``f_max``: per-rotor thrust limit of the plant; ``controller``: a design to reuse instead
-    of building [``ambient_controller``][ambient.quadrotor.ambient_controller] again."""
+    of building [``ambient_controller``][ambient.experiments.ambient_controller] again."""
     plant = Quadrotor(k_e=k_e, f_max=f_max)
     if controller is None:
         controller = ambient_controller(case, k_e=k_e)
@@ -182,11 +182,11 @@ def run_case(
     case: int, *, f_max: float | None = None, k_e: float = 1.0, ambient=None
 ) -> CaseComparison:
     """Fly case 1 or 2 with Lee's controller and with the ambient design (adaptive Tsit5,
-    ``rtol = 1e-9``, ``atol = 1e-10``, saved on [``LEE_TS``][ambient.quadrotor.LEE_TS]).
+    ``rtol = 1e-9``, ``atol = 1e-10``, saved on [``LEE_TS``][ambient.experiments.LEE_TS]).
 
     ``f_max``: per-rotor thrust limit of the plant for both controllers (``None``: none);
     ``ambient``: the ambient design to fly (default
-    [``ambient_controller``][ambient.quadrotor.ambient_controller]). A run that fails is returned
+    [``ambient_controller``][ambient.experiments.ambient_controller]). A run that fails is returned
     with its trajectory's ``status`` set, not raised.
     """
     lee = _run("Lee", lee_setup(case, f_max=f_max, k_e=k_e), True)

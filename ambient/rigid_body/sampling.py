@@ -12,8 +12,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..._validate import check_symmetric_positive_definite, concrete_matrix
-from ...manifolds.sampling import _count, _key, _positive, sample_ball, sample_rotations
+from .._validate import check_symmetric_positive_definite, concrete_matrix
+from ..manifolds.sampling import _count, _key, _positive, sample_ball, sample_rotations
 
 
 @functools.partial(jax.jit, static_argnums=1)

@@ -23,9 +23,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..._core.controller import AbstractStaticController
-from ..._errors import GainConditionError
-from ...manifolds import so3
+from .._core.controller import AbstractStaticController
+from .._errors import GainConditionError
+from ..manifolds import so3
 from .model import E3, Quadrotor, attitude_error, unpack_state
 from .reference import FlatReference, frame_from_thrust_axis
 

@@ -23,17 +23,17 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..._batch.report import binomial_interval
-from ..._batch.result import BatchResult
-from ..._batch.sweep import simulate_batch
-from ..._core.controller import AbstractController
-from ..._simulation.solvers import RK4
-from ...manifolds.sampling import sample_ball, sample_rotations
-from .design import hover_lqr, tracking_tvlqr
-from .lee import LeeController
-from .model import GRAVITY, LEE_INERTIA, LEE_MASS, Quadrotor, pack_state
-from .paper import TVLQR_HORIZON
-from .reference import hover_reference
+from .._batch.report import binomial_interval
+from .._batch.result import BatchResult
+from .._batch.sweep import simulate_batch
+from .._core.controller import AbstractController
+from .._simulation.solvers import RK4
+from ..manifolds.sampling import sample_ball, sample_rotations
+from ..quadrotor.design import hover_lqr, tracking_tvlqr
+from ..quadrotor.lee import LeeController
+from ..quadrotor.model import GRAVITY, LEE_INERTIA, LEE_MASS, Quadrotor, pack_state
+from ..quadrotor.reference import hover_reference
+from .lee_cases import TVLQR_HORIZON
 
 T1 = 10.0
 DT = 0.005
@@ -214,7 +214,7 @@ def monte_carlo_comparison(
     ``SCENARIOS`` and ``CONTROLLERS``; ``t1``, ``dt`` and ``save_points``: RK4 on
     ``[0, t1]`` with step ``dt``, saved at ``save_points`` equally spaced times.
 
-    **Returns:** a [``MonteCarloComparison``][ambient.quadrotor.MonteCarloComparison].
+    **Returns:** a [``MonteCarloComparison``][ambient.experiments.MonteCarloComparison].
     """
     if isinstance(n, bool) or int(n) != n or n < 1:
         raise ValueError(f"n must be a positive integer, got {n!r}.")

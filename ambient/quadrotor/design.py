@@ -21,11 +21,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..._design.feedback import StateFeedback, TimeVaryingStateFeedback
-from ..._design.linear_system import LinearSystem
-from ..._design.linearize import linearize
-from ..._design.lqr import lqr
-from ..._design.tvlqr import tvlqr
+from .._design.feedback import StateFeedback, TimeVaryingStateFeedback
+from .._design.linear_system import LinearSystem
+from .._design.linearize import linearize
+from .._design.lqr import lqr
+from .._design.tvlqr import tvlqr
 from .model import Quadrotor, hover_state
 from .reference import FlatReference
 

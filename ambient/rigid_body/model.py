@@ -17,15 +17,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..._core.layout import Component, StateLayout, safe_norm
-from ..._core.system import AbstractSystem
-from ..._validate import (
+from .._core.layout import Component, StateLayout, safe_norm
+from .._core.system import AbstractSystem
+from .._validate import (
     check_shape,
     check_symmetric_positive_definite,
     concrete_matrix,
 )
-from ...manifolds import so3
-from .. import _attitude
+from ..manifolds import so3
+from ..manifolds import so3_constraint as _attitude
 
 #: ``(R (3, 3), Omega (3,))``: the rigid body's state layout.
 LAYOUT = StateLayout((Component.rotation("R"), Component.euclidean("Omega", 3)))

@@ -9,8 +9,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..._errors import ArgumentTypeError, ReferenceTrajectoryError, ShapeError
-from ..._validate import (
+from .._errors import ArgumentTypeError, ReferenceTrajectoryError, ShapeError
+from .._validate import (
     as_real_array,
     check_finite,
     check_shape,
@@ -19,7 +19,7 @@ from ..._validate import (
     shape_str,
     worst_violation,
 )
-from ...manifolds import so3
+from ..manifolds import so3
 from .model import pack_state
 
 #: The times at which tracking controllers check their reference by default.

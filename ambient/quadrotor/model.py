@@ -15,7 +15,7 @@ Lee, Leok and McClamroch, "Geometric tracking control of a quadrotor UAV on SE(3
 total thrust ``f`` along ``-R e3`` and body torque ``M``.
 
 The manifold is ``R^3 x R^3 x SO(3) x R^3``; its constraint is the rigid body's
-(``ambient.models._attitude``): ``f = R^T R - I``, ``S = k_e/2 I``, codimension 6, domain
+(``ambient.manifolds.so3_constraint``): ``f = R^T R - I``, ``S = k_e/2 I``, codimension 6, domain
 ``det R > 0``.
 """
 
@@ -26,11 +26,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..._core.layout import Component, StateLayout, safe_norm
-from ..._core.system import AbstractSystem
-from ..._validate import check_shape, check_symmetric_positive_definite, concrete_matrix
-from ...manifolds import so3
-from .. import _attitude
+from .._core.layout import Component, StateLayout, safe_norm
+from .._core.system import AbstractSystem
+from .._validate import check_shape, check_symmetric_positive_definite, concrete_matrix
+from ..manifolds import so3
+from ..manifolds import so3_constraint as _attitude
 
 #: ``(x (3,), v (3,), R (3, 3), Omega (3,))``: the quadrotor's state layout.
 LAYOUT = StateLayout(

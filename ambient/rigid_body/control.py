@@ -25,9 +25,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..._core.controller import AbstractController, AbstractStaticController
-from ..._errors import ArgumentTypeError, GainConditionError
-from ..._validate import (
+from .._core.controller import AbstractController, AbstractStaticController
+from .._errors import ArgumentTypeError, GainConditionError
+from .._validate import (
     check_hurwitz,
     check_symmetric_positive_definite,
     describe,
@@ -35,7 +35,7 @@ from ..._validate import (
     gain_matrix,
     real_scalar,
 )
-from ...manifolds import so3
+from ..manifolds import so3
 from .model import gyroscopic, pack_state, unpack_state
 from .reference import DEFAULT_CHECK_TS, RigidBodyReference, constant_reference
 

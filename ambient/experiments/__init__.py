@@ -1,0 +1,34 @@
+"""The experiments: what ``ambient reproduce`` runs, as plain functions over the public API.
+
+The paper's Fig. 1 and Fig. 2 and the drift comparison on the rigid body; Lee 2010's two
+quadrotor cases, flown by Lee's controller and by the ambient designs; and the quadrotor
+Monte-Carlo comparison from uniform attitudes. Each ``*_setup`` returns
+``(system, controller, x0, ts)`` so the exact experiment can be rerun or varied. The pinned
+constants of a study (save grids, step sizes, thresholds) live here, not in the model
+namespaces.
+"""
+
+from .lee_cases import CASE2_R0_PRINTED as CASE2_R0_PRINTED
+from .lee_cases import LEE_TS as LEE_TS
+from .lee_cases import CaseComparison as CaseComparison
+from .lee_cases import CaseRun as CaseRun
+from .lee_cases import ambient_controller as ambient_controller
+from .lee_cases import ambient_setup as ambient_setup
+from .lee_cases import case2_initial_attitude as case2_initial_attitude
+from .lee_cases import case_initial_state as case_initial_state
+from .lee_cases import case_reference as case_reference
+from .lee_cases import lee_setup as lee_setup
+from .lee_cases import run_case as run_case
+from .montecarlo import MonteCarloComparison as MonteCarloComparison
+from .montecarlo import MonteCarloRow as MonteCarloRow
+from .montecarlo import markdown_table as markdown_table
+from .montecarlo import median_interval as median_interval
+from .montecarlo import monte_carlo_comparison as monte_carlo_comparison
+from .montecarlo import recovered_by_angle as recovered_by_angle
+from .montecarlo import sample_initial_states as sample_initial_states
+from .montecarlo import sample_mismatched_plants as sample_mismatched_plants
+from .paper import PAPER_TS as PAPER_TS
+from .paper import drift_setup as drift_setup
+from .paper import run_drift as run_drift
+from .paper import stabilization_setup as stabilization_setup
+from .paper import tracking_setup as tracking_setup

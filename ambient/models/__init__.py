@@ -1,1 +1,0 @@
-"""Models: one module per system, with its controllers beside it."""
