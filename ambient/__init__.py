@@ -15,11 +15,7 @@ from . import quadrotor as quadrotor  # noqa: E402
 from . import rigid_body as rigid_body  # noqa: E402
 from . import spherical_pendulum as spherical_pendulum  # noqa: E402
 
-# batch and report; the differentiable Monte-Carlo cost and gain tuning
-from ._batch.fast import enable_multi_output_fusion as enable_multi_output_fusion
-from ._batch.grad import MonteCarloCost as MonteCarloCost
-from ._batch.grad import QuadraticMetricCost as QuadraticMetricCost
-from ._batch.grad import trajectory_cost as trajectory_cost
+# batch and report
 from ._batch.report import VerificationReport as VerificationReport
 from ._batch.report import binomial_interval as binomial_interval
 from ._batch.report import verification_report as verification_report
@@ -27,10 +23,6 @@ from ._batch.result import BatchResult as BatchResult
 from ._batch.states import SampledStates as SampledStates
 from ._batch.sweep import load_batch as load_batch
 from ._batch.sweep import simulate_batch as simulate_batch
-from ._batch.tune import LQRWeights as LQRWeights
-from ._batch.tune import Parametrization as Parametrization
-from ._batch.tune import TuneResult as TuneResult
-from ._batch.tune import tune as tune
 
 # the contract and the modified system
 from ._core.constrained import ConstrainedSystem as ConstrainedSystem
@@ -78,11 +70,21 @@ from ._errors import UnstableStepError as UnstableStepError
 
 # simulation
 from ._simulation.options import SolveOptions as SolveOptions
+from ._simulation.scalarize import enable_multi_output_fusion as enable_multi_output_fusion
 from ._simulation.simulate import simulate as simulate
 from ._simulation.simulate import solve_closed_loop as solve_closed_loop
 from ._simulation.solvers import RK4 as RK4
 from ._simulation.stability import stable_step_limit as stable_step_limit
 from ._simulation.trajectory import Trajectory as Trajectory
+
+# the differentiable Monte-Carlo cost and gain tuning
+from ._tune.cost import MonteCarloCost as MonteCarloCost
+from ._tune.cost import QuadraticMetricCost as QuadraticMetricCost
+from ._tune.cost import trajectory_cost as trajectory_cost
+from ._tune.tune import LQRWeights as LQRWeights
+from ._tune.tune import Parametrization as Parametrization
+from ._tune.tune import TuneResult as TuneResult
+from ._tune.tune import tune as tune
 from .cli.sweep import run_sweep as run_sweep
 
 # interop, manifolds and models

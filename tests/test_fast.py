@@ -23,7 +23,7 @@ import pytest
 import ambient
 from ambient import rigid_body as rb
 from ambient import spherical_pendulum as sp
-from ambient._batch import fast
+from ambient._simulation import scalarize as fast
 from ambient._simulation.simulate import solve_closed_loop_status
 
 R0 = np.diag([-1.0, -1.0, 1.0])

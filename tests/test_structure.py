@@ -111,7 +111,7 @@ GENERIC = [
     name
     for name in MODULES
     if name.split(".")[1:2]
-    and name.split(".")[1] in ("_design", "_simulation", "_batch")
+    and name.split(".")[1] in ("_design", "_simulation", "_batch", "_tune")
     or name == "ambient.plot"
 ]
 MODEL_NAMES = {"RigidBody", "TorqueRigidBody", "AbstractRigidBody", "ConstrainedSystem"}

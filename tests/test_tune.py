@@ -20,7 +20,7 @@ from hypothesis import given, settings
 
 import ambient
 from ambient import rigid_body as rb
-from ambient._batch.tune import _loss_and_grad
+from ambient._tune.tune import _loss_and_grad
 
 R0 = np.diag([-1.0, -1.0, 1.0])
 BODY = rb.RigidBody(k_e=1.0)

@@ -21,9 +21,9 @@ import numpy as np
 from .._core.controller import AbstractController
 from .._core.system import AbstractSystem
 from .._errors import ArgumentError
+from .._simulation.scalarize import FAST_COMPILER_OPTIONS, solve_closed_loop_fast_status
 from .._simulation.simulate import solve_closed_loop_status
 from .._simulation.status import SUCCESS, classify
-from .fast import FAST_COMPILER_OPTIONS, solve_closed_loop_fast_status
 from .result import CONVERGED, NOT_CONVERGED
 
 

@@ -27,6 +27,7 @@ from .._core.controller import AbstractController
 from .._core.system import AbstractSystem
 from .._errors import AmbientWarning, ArgumentError, ArgumentTypeError, ShapeError, SweepFileError
 from .._simulation.options import SolveOptions
+from .._simulation.scalarize import multi_output_fusion_enabled
 from .._simulation.stability import check_initial_states
 from .._validate import (
     as_real_array,
@@ -38,7 +39,6 @@ from .._validate import (
 )
 from .chunk import BatchSpec, stack_modules
 from .executors import run_dask, run_local
-from .fast import multi_output_fusion_enabled
 from .result import BatchResult
 from .states import SampledStates
 from .store import MANIFEST, Store, digest, fingerprint, load_chunks, read_manifest
@@ -120,7 +120,7 @@ def simulate_batch(
       (default) shows it only once the run has taken more than 3 seconds.
     - ``on_chunk``: called as ``on_chunk(index, n_chunks)`` after each newly computed chunk
       has been stored (not for chunks loaded on resume).
-    - ``fast``: the fast path (``ambient/_batch/fast.py``): the same per-trajectory closed
+    - ``fast``: the fast path (``ambient/_simulation/scalarize.py``): the same per-trajectory closed
       loop with its small arrays held as scalars and the state as a tuple of rows, compiled
       with fast math (NaN and infinity honoured); 2-3x faster per trajectory, but without
       XLA's multi-output fusion its compilation takes about twice as long. ``None``

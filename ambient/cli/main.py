@@ -98,7 +98,7 @@ def entry() -> None:
     XLA's process-wide multi-output fusion for the fast batch path (``AMBIENT_XLA_FUSION=0``:
     do not)."""
     if os.environ.get("AMBIENT_XLA_FUSION", "1") != "0":
-        from .._batch.fast import enable_multi_output_fusion
+        from .._simulation.scalarize import enable_multi_output_fusion
 
         enable_multi_output_fusion(quiet=True)
     sys.exit(main())

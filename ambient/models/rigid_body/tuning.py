@@ -29,7 +29,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..._batch.tune import (
+from ..._errors import GainConditionError
+from ..._tune.tune import (
     Parametrization,
     open_interval,
     open_interval_inverse,
@@ -38,7 +39,6 @@ from ..._batch.tune import (
     spd,
     spd_inverse,
 )
-from ..._errors import GainConditionError
 from .control import _check_kp_kd, _pd_gains, _pid_gains, tracking_epsilon_bound
 
 

@@ -36,8 +36,8 @@ from jax import lax
 
 from .._core.controller import AbstractController
 from .._core.system import AbstractSystem
-from .._simulation.simulate import solve_closed_loop_status
-from .._simulation.status import SUCCESS, solver_code
+from .simulate import solve_closed_loop_status
+from .status import SUCCESS, solver_code
 
 #: XLA:CPU options of the fast path's compilations (per compilation, not process-wide).
 #: Fast math lets LLVM contract multiply-adds and reassociate; NaN, infinity and division are

@@ -32,7 +32,7 @@ from .._design.lqr import lqr
 from .._design.lqr_grad import lqr_gain
 from .._errors import GainConditionError, ShapeError
 from .._validate import format_values
-from .grad import MonteCarloCost
+from .cost import MonteCarloCost
 
 # -- maps from unconstrained parameters onto constrained sets ---------------------------------
 
