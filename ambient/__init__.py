@@ -85,7 +85,6 @@ from ._tune.tune import LQRWeights as LQRWeights
 from ._tune.tune import Parametrization as Parametrization
 from ._tune.tune import TuneResult as TuneResult
 from ._tune.tune import tune as tune
-from .cli.sweep import run_sweep as run_sweep
 
 # interop, manifolds and models
 from .interop.python_control import from_statespace as from_statespace

@@ -199,7 +199,7 @@ def check_symmetric_positive_definite(name: str, m: np.ndarray, *, tol: float = 
     eig = np.linalg.eigvalsh(0.5 * (m + m.T))
     if eig[0] <= tol * scale:
         raise GainConditionError(
-            f"{name} must be positive definite; its eigenvalues are {_fmt(eig)}."
+            f"{name} must be positive definite; its eigenvalues are {format_values(eig)}."
         )
 
 
@@ -211,7 +211,7 @@ def check_hurwitz(name: str, m: np.ndarray, *, what: str = "") -> np.ndarray:
         label = f" ({what})" if what else ""
         raise GainConditionError(
             f"{name}{label} must be Hurwitz, but {bad.size} of its eigenvalues have "
-            f"non-negative real part: {_fmt(bad)}."
+            f"non-negative real part: {format_values(bad)}."
         )
     return eig
 
@@ -224,7 +224,8 @@ def worst_violation(residual, tol: float) -> int | None:
     return i if not np.isfinite(r[i]) or r[i] > tol else None
 
 
-def _fmt(values) -> str:
+def format_values(values) -> str:
+    """Numbers (eigenvalues, say) as ``[a, b+cj, ...]`` to 4 significant digits, for messages."""
     vals = np.atleast_1d(values)
     parts = []
     for v in vals:
@@ -233,6 +234,3 @@ def _fmt(values) -> str:
         else:
             parts.append(f"{np.real(v):.4g}")
     return "[" + ", ".join(parts) + "]"
-
-
-format_values = _fmt

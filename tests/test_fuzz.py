@@ -16,7 +16,7 @@ from hypothesis import given, settings
 
 import ambient
 from ambient import rigid_body as rb
-from ambient.cli.sweep import sample_initial_state
+from ambient.rigid_body import sample_initial_state
 
 TS = np.linspace(0.0, 1.0, 11)
 R0 = np.diag([-1.0, -1.0, 1.0])

@@ -95,7 +95,7 @@ def test_rotor_limits_leave_lee_in_free_fall_in_case_2(limited_case_2, tmp_path)
     assert ",".join(header) == HEADER and data.shape == (1001, 7)
     from ambient import plot
 
-    plot.save(plot.plot_quadrotor_case(c), tmp_path / "limited.png")
+    plot.save(EX.plot_quadrotor_case(c), tmp_path / "limited.png")
     img = matplotlib.image.imread(tmp_path / "limited.png")
     assert img[..., :3].std() > 0.05
 

@@ -20,8 +20,7 @@ import pytest
 
 import ambient
 from ambient.cli import main
-from ambient.cli.sweep import sample_initial_state
-from ambient.rigid_body import PDStabilizer, RigidBody
+from ambient.rigid_body import PDStabilizer, RigidBody, sample_initial_state
 
 # The shapes of test_sweep.py (save grid, chunk size, step), so the suite compiles once.
 TS = np.linspace(0.0, 3.0, 31)

@@ -14,8 +14,9 @@ import numpy as np
 import pytest
 
 import ambient
+import ambient.experiments
 from ambient.cli import main
-from ambient.cli.sweep import sample_initial_state
+from ambient.rigid_body import sample_initial_state
 
 TS = np.linspace(0.0, 3.0, 31)
 N, CHUNK = 16, 6  # three chunks, the last padded from 4 rows to 6
@@ -227,7 +228,7 @@ def test_cli_sweep_reports_the_same_numbers(tmp_path, capsys, reference):
             """
         )
     )
-    report = ambient.run_sweep(config, threshold=0.3, progress=False)
+    report = ambient.experiments.run_sweep(config, threshold=0.3, progress=False)
     assert report.to_dict() == saved
 
 

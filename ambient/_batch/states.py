@@ -57,7 +57,7 @@ class SampledStates:
     **Arguments:**
 
     - ``sample``: a JAX function of one ``jax.random`` key returning one state, shape
-      ``(state_dim,)`` (e.g. ``ambient.cli.sweep.sample_initial_state``).
+      ``(state_dim,)`` (e.g. ``ambient.rigid_body.sample_initial_state``).
     - ``key``: a ``jax.random`` key or an ``int`` seed.
     - ``n``: the number of states, a positive integer.
 

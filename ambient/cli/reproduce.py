@@ -18,9 +18,15 @@ from .._simulation.trajectory import Trajectory
 from ..experiments.paper import (
     DRIFT_DT,
     DRIFT_TS,
+    METRIC_LABELS,
     run_drift,
     stabilization_setup,
     tracking_setup,
+)
+from ..experiments.plots import (
+    plot_drift_comparison,
+    plot_quadrotor_case,
+    plot_quadrotor_monte_carlo,
 )
 
 CSV_COLUMNS = ("err_R", "err_Omega", "drift")
@@ -51,7 +57,7 @@ def reproduce(which: str, out: str | Path, *, n: int = 500, seed: int = 0) -> li
     png, csv = out / f"{which}.png", out / f"{which}.csv"
     if which == "drift":
         runs = run_drift()
-        fig = plot.plot_drift_comparison(runs, dt=DRIFT_DT)
+        fig = plot_drift_comparison(runs, dt=DRIFT_DT)
         data = np.column_stack([DRIFT_TS, runs[1.0].metrics["drift"], runs[0.0].metrics["drift"]])
         np.savetxt(
             csv, data, delimiter=",", header="t,drift_ke1,drift_ke0", comments="", fmt="%.17g"
@@ -67,7 +73,7 @@ def reproduce(which: str, out: str | Path, *, n: int = 500, seed: int = 0) -> li
             else "Fig. 2: tracking the paper's reference, law (delta:u:kpd:Omega0)\n"
             "$k_P = 4$, $K_D = 2I$, $\\epsilon = 1$, $k_e = 1$"
         )
-        fig = plot.plot_trajectory(traj, ("err_R", "err_Omega"), title=title)
+        fig = plot.plot_trajectory(traj, ("err_R", "err_Omega"), labels=METRIC_LABELS, title=title)
     plot.save(fig, png)
     return [png, csv]
 
@@ -151,7 +157,7 @@ def reproduce_quadrotor(out: Path, *, rotor_limits: bool = True) -> list[Path]:
                 else "case 2: recovery from 178 deg (nearest rotation to Lee's R(0)), Lee vs "
                 "ambient LQR at hover"
             )
-            fig = plot.plot_quadrotor_case(c, title=f"Lee 2010 {what}{limits}")
+            fig = plot_quadrotor_case(c, title=f"Lee 2010 {what}{limits}")
             png = out / f"quadrotor_case{case}{suffix}.png"
             plot.save(fig, png)
             paths += [png, csv]
@@ -217,7 +223,7 @@ def reproduce_quadrotor_monte_carlo(out: Path, *, n: int = 500, seed: int = 0) -
         per_run[f"{key}/peak_rotor"] = res.peak_input_metrics["rotor_max"]
     npz = out / "quadrotor_montecarlo.npz"
     np.savez_compressed(npz, allow_pickle=False, **per_run)
-    fig = plot.plot_quadrotor_monte_carlo(
+    fig = plot_quadrotor_monte_carlo(
         mc,
         labels=CONTROLLER_LABELS,
         title=f"Quadrotor at hover from uniform attitudes, N = {mc.n} per cell (RK4, dt = "

@@ -27,8 +27,13 @@ from .montecarlo import monte_carlo_comparison as monte_carlo_comparison
 from .montecarlo import recovered_by_angle as recovered_by_angle
 from .montecarlo import sample_initial_states as sample_initial_states
 from .montecarlo import sample_mismatched_plants as sample_mismatched_plants
+from .paper import METRIC_LABELS as METRIC_LABELS
 from .paper import PAPER_TS as PAPER_TS
 from .paper import drift_setup as drift_setup
 from .paper import run_drift as run_drift
 from .paper import stabilization_setup as stabilization_setup
 from .paper import tracking_setup as tracking_setup
+from .plots import plot_drift_comparison as plot_drift_comparison
+from .plots import plot_quadrotor_case as plot_quadrotor_case
+from .plots import plot_quadrotor_monte_carlo as plot_quadrotor_monte_carlo
+from .sweep import run_sweep as run_sweep

@@ -19,6 +19,13 @@ from ..rigid_body.reference import paper_reference
 
 #: Save grid of both paper figures: t = 0, 0.01, ..., 10.
 PAPER_TS = np.linspace(0.0, 10.0, 1001)
+#: Axis labels of the rigid body's metrics in the paper's figures, for
+#: [``ambient.plot.plot_trajectory``][]'s ``labels``.
+METRIC_LABELS = {
+    "err_R": r"$\|R - R_0(t)\|$",
+    "err_Omega": r"$\|\Omega - \Omega_0(t)\|$",
+    "drift": r"$\|R^T R - I\|$",
+}
 
 _E2 = np.array([0.0, 1.0, 0.0])
 

@@ -117,26 +117,7 @@ class LeeController(AbstractStaticController):
         f = -self.force_command(t, p, v) @ (R @ e3)
         return self.gravity * e3 - (f / self.mass) * (R @ e3)
 
-    # -- Omega_c and dOmega_c along the closed loop -------------------------------------------
-    def _omega_c(self, t, p, v, R) -> jax.Array:
-        a = self._acceleration(t, p, v, R)
-        R_c, dR_c = jax.jvp(self.commanded_attitude, (t, p, v), (jnp.ones_like(t), v, a))
-        return so3.vee(R_c.T @ dR_c)
-
-    def commanded_rate(self, t, x) -> jax.Array:
-        """``Omega_c = vee(R_c^T dR_c/dt)``, ``d/dt`` along the closed loop; shape ``(3,)``."""
-        p, v, R, _ = unpack_state(x)
-        return self._omega_c(jnp.asarray(t, dtype=jnp.float64), p, v, R)
-
-    def commanded_rate_derivative(self, t, x) -> jax.Array:
-        """``dOmega_c/dt`` along the closed loop (``dR/dt = R hat(Omega)`` on SO(3)), shape
-        ``(3,)``."""
-        p, v, R, Omega = unpack_state(x)
-        t = jnp.asarray(t, dtype=jnp.float64)
-        a = self._acceleration(t, p, v, R)
-        _, dW = jax.jvp(self._omega_c, (t, p, v, R), (jnp.ones_like(t), v, a, R @ so3.hat(Omega)))
-        return dW
-
+    # -- R_c, Omega_c and dOmega_c along the closed loop -------------------------------------
     def _attitude_and_rate(self, t, p, v, R) -> tuple[jax.Array, jax.Array]:
         a = self._acceleration(t, p, v, R)
         R_c, dR_c = jax.jvp(self.commanded_attitude, (t, p, v), (jnp.ones_like(t), v, a))

@@ -30,6 +30,7 @@ from .reference import constant_reference as constant_reference
 from .reference import paper_reference as paper_reference
 from .sampling import sample_inertia as sample_inertia
 from .sampling import sample_inertia_near as sample_inertia_near
+from .sampling import sample_initial_state as sample_initial_state
 from .sampling import sample_principal_moments as sample_principal_moments
 from .sampling import sample_states as sample_states
 from .torque import ComputedTorque as ComputedTorque

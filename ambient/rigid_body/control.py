@@ -314,7 +314,9 @@ class TrackingPDCrossTerm(AbstractTrackingController, AbstractStaticController):
 class TorqueFree(AbstractRestController, AbstractStaticController):
     """Zero torque, expressed as the input ``u = I^-1 (I Omega x Omega)`` of ``(rigid:eq)``.
 
-    ``reference`` is only used for the error metrics (default: the identity at rest).
+    ``inertia``: the moment of inertia, shape ``(3, 3)`` (default the identity); ``R_ref``:
+    the rest attitude, shape ``(3, 3)``, used only for the error metrics (default the
+    identity).
     """
 
     inertia: jax.Array

@@ -13,6 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._validate import check_symmetric_positive_definite, concrete_matrix
+from ..manifolds import so3
 from ..manifolds.sampling import _count, _key, _positive, sample_ball, sample_rotations
 
 
@@ -116,3 +117,18 @@ def sample_states(key, n: int, *, rate_radius: float = 0.0) -> np.ndarray:
     R = sample_rotations(k_rot, n).reshape(n, 9)
     rates = sample_ball(k_rate, n, rate_radius) if rate_radius > 0 else np.zeros((n, 3))
     return np.concatenate([R, rates], axis=1)
+
+
+def sample_initial_state(key, rate_radius: float) -> jax.Array:
+    """One rigid-body state, shape ``(12,)``, from one ``jax.random`` key: ``R`` uniform
+    (Haar) on SO(3) and ``Omega`` uniform in the ball of radius ``rate_radius``.
+
+    Traceable, for [``SampledStates``][ambient.SampledStates], which draws row ``i`` from
+    ``fold_in(key, i)``: ``SampledStates(partial(sample_initial_state, rate_radius=r), seed, n)``
+    is what ``ambient sweep`` runs."""
+    k_rot, k_dir, k_rad = jax.random.split(key, 3)
+    g = jax.random.normal(k_dir, (3,), dtype=jnp.float64)
+    u = jax.random.uniform(k_rad, (), dtype=jnp.float64)
+    # A normalised Gaussian is uniform on the sphere; radius u^(1/3) makes the volume uniform.
+    omega = rate_radius * g / jnp.linalg.norm(g) * jnp.cbrt(u)
+    return jnp.concatenate([so3.random(k_rot).reshape(9), omega])

@@ -1,0 +1,154 @@
+"""Plots of the experiments' results: the drift comparison, Lee's cases and the quadrotor
+Monte-Carlo comparison. With [``ambient.plot``][], the only modules that import matplotlib."""
+
+from __future__ import annotations
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+
+def plot_drift_comparison(runs, *, dt: float | None = None):
+    """Drift ``||R^T R - I||`` against time for several constraint gains.
+
+    **Arguments:** ``runs``, a mapping from ``k_e`` to a [``Trajectory``][ambient.Trajectory] with
+    a ``"drift"`` metric; ``dt``, the fixed step, for the title. **Returns:** the ``Figure``.
+    """
+    fig, ax = plt.subplots(figsize=(6.4, 3.6))
+    for k_e, traj in sorted(runs.items(), reverse=True):
+        d = np.maximum(np.asarray(traj.metrics["drift"]), np.finfo(float).tiny)
+        ax.semilogy(traj.ts, d, label=f"$k_e = {k_e:g}$")
+    ax.set_xlabel("time $t$")
+    ax.set_ylabel(r"$\|R^T R - I\|$")
+    step = f", RK4 with $dt = {dt:g}$" if dt is not None else ""
+    ax.set_title(f"Drift off SO(3): torque-free body{step}")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    return fig
+
+
+_QUAD_COLORS = {"Lee": "tab:blue", "ambient": "tab:red"}
+
+
+def _positive_or_nan(y):
+    y = np.asarray(y, dtype=float)
+    return np.where(y > 0, y, np.nan)
+
+
+def plot_quadrotor_case(comparison, *, title: str | None = None):
+    """One of Lee 2010's cases, Lee against the ambient design: the 3-D path (desired and
+    both controllers), ``|x - x_d|``, ``|e_R|``, the total thrust and each controller's rotor
+    thrusts against time.
+
+    **Arguments:** ``comparison``, an [``ambient.experiments.CaseComparison``][]. With rotor
+    limits, the rotor panels show the thrust applied (solid) and commanded (dotted), with the
+    limits as dashed lines. **Returns:** the ``Figure``.
+    """
+    c = comparison
+    runs = [("Lee", c.lee), ("ambient", c.ambient)]
+    fig = plt.figure(figsize=(12, 10.5))
+    grid = fig.add_gridspec(3, 2)
+    ax3d = fig.add_subplot(grid[0, 0], projection="3d")
+    # Lee's e3 points down: plot altitude -z so "up" is up.
+    ax3d.plot(c.x_d[:, 0], c.x_d[:, 1], -c.x_d[:, 2], "k--", lw=1.0, label="desired")
+    for key, run in runs:
+        p = run.trajectory.state("x")
+        ok = np.all(np.isfinite(p), axis=1)
+        ax3d.plot(p[ok, 0], p[ok, 1], -p[ok, 2], color=_QUAD_COLORS[key], lw=1.0, label=run.label)
+    ax3d.set_xlabel("$x_1$ (m)")
+    ax3d.set_ylabel("$x_2$ (m)")
+    ax3d.set_zlabel("$-x_3$ (m, up)")
+    ax3d.legend(fontsize="x-small", loc="upper left")
+    panels = [
+        (fig.add_subplot(grid[0, 1]), "err_x", r"$|x - x_d|$ (m)", True),
+        (fig.add_subplot(grid[1, 0]), "err_R", r"$|e_R|$", True),
+        (fig.add_subplot(grid[1, 1]), "thrust", "total thrust $f$ (N)", False),
+    ]
+    for ax, name, label, log in panels:
+        for key, run in runs:
+            y = getattr(run, name)
+            if log:
+                ax.semilogy(c.ts, _positive_or_nan(y), color=_QUAD_COLORS[key], label=run.label)
+            else:
+                ax.plot(c.ts, y, color=_QUAD_COLORS[key], label=run.label)
+        ax.set_ylabel(label)
+        ax.set_xlabel("time $t$ (s)")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize="x-small")
+    for col, (_, run) in enumerate(runs):
+        ax = fig.add_subplot(grid[2, col])
+        for i in range(4):
+            (line,) = ax.plot(c.ts, run.rotors[:, i], lw=0.9, label=f"$f_{i + 1}$")
+            if c.f_max is not None:
+                ax.plot(c.ts, run.rotors_commanded[:, i], ls=":", lw=0.8, color=line.get_color())
+        if c.f_max is not None:
+            for lim in (0.0, c.f_max):
+                ax.axhline(lim, color="k", ls="--", lw=0.8)
+            finite = run.rotors[np.isfinite(run.rotors)]
+            if finite.size:
+                pad = 0.1 * c.f_max
+                ax.set_ylim(-pad, c.f_max + pad)
+        ax.set_title(f"{run.label}: rotor thrusts", fontsize="medium")
+        ax.set_ylabel("rotor thrust (N)")
+        ax.set_xlabel("time $t$ (s)")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize="x-small", ncol=4)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
+def plot_quadrotor_monte_carlo(mc, *, labels=None, title: str | None = None):
+    """The quadrotor Monte-Carlo comparison, one column per scenario: the fraction recovered
+    per initial-angle bin (with 95% Wilson intervals), the time to ``|e_x| < 0.02`` (recovered
+    runs) and the peak commanded rotor thrust (runs that did not diverge) against the initial
+    angle.
+
+    **Arguments:** ``mc``, an [``ambient.experiments.MonteCarloComparison``][]; ``labels``,
+    display names of the controllers. **Returns:** the ``Figure``.
+    """
+    scenarios = list(dict.fromkeys(s for s, _ in mc.results))
+    controllers = list(dict.fromkeys(c for _, c in mc.results))
+    labels = labels or {}
+    palette = ["tab:blue", "tab:red", "tab:green", "tab:purple", "tab:orange"]
+    colors = {name: palette[i % len(palette)] for i, name in enumerate(controllers)}
+    # Distinct markers, so controllers whose points coincide stay visible.
+    markers = {name: "o.x+s"[i % 5] for i, name in enumerate(controllers)}
+    fig, axes = plt.subplots(
+        3, len(scenarios), figsize=(3.6 * len(scenarios), 9.0), squeeze=False, sharex=True
+    )
+    width = 30.0 / (len(controllers) + 1)
+    for col, scenario in enumerate(scenarios):
+        for j, name in enumerate(controllers):
+            res = mc.results[(scenario, name)]
+            table = mc.by_angle(scenario, name)
+            mids = (
+                15.0 + 30.0 * np.arange(table.shape[0]) + (j - (len(controllers) - 1) / 2) * width
+            )
+            err = np.abs(table[:, 2:].T - table[:, 1])
+            axes[0, col].bar(
+                mids, table[:, 1], width=width, yerr=err, color=colors[name], capsize=2,
+                label=labels.get(name, name),
+            )  # fmt: skip
+            angle = np.degrees(np.asarray(res.initial_distances["R"]))
+            ok = res.converged
+            style = dict(ls="", marker=markers[name], ms=2.5, mfc="none", color=colors[name])
+            axes[1, col].plot(angle[ok], res.t_converged[ok], **style)
+            peak = np.asarray(res.peak_input_metrics["rotor_max"])
+            # Diverged runs are left out: their peak is wherever the blow-up was caught.
+            fin = np.isfinite(peak) & (peak > 0) & ~res.diverged
+            axes[2, col].semilogy(angle[fin], peak[fin], **style)
+        axes[0, col].set_title(scenario, fontsize="medium")
+        axes[0, col].set_ylim(0, 1.05)
+        for ax in axes[:, col]:
+            ax.grid(True, which="both", alpha=0.3)
+        axes[2, col].set_xlabel("initial attitude angle (deg)")
+    axes[0, 0].set_ylabel("fraction recovered")
+    axes[1, 0].set_ylabel(r"time to $|e_x| < 0.02$ (s)")
+    axes[2, 0].set_ylabel("peak rotor thrust (N)")
+    axes[0, 0].legend(fontsize="x-small")
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    return fig
