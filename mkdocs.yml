@@ -42,6 +42,7 @@ nav:
       - ambient.rigid_body: api/rigid_body.md
       - ambient.spherical_pendulum: api/spherical_pendulum.md
       - ambient.quadrotor: api/quadrotor.md
+      - ambient.estimation: api/estimation.md
       - ambient.so3: api/so3.md
       - ambient.sphere: api/sphere.md
       - ambient.plot: api/plot.md

@@ -11,6 +11,7 @@ lives in its own namespace ([``ambient.rigid_body``][], [``ambient.spherical_pen
 """
 
 from . import _config  # noqa: F401  (enables float64 before anything else runs)
+from . import estimation as estimation  # noqa: E402
 from . import quadrotor as quadrotor  # noqa: E402
 from . import rigid_body as rigid_body  # noqa: E402
 from . import spherical_pendulum as spherical_pendulum  # noqa: E402
@@ -63,6 +64,7 @@ from ._errors import AmbientError as AmbientError
 from ._errors import AmbientWarning as AmbientWarning
 from ._errors import ArgumentError as ArgumentError
 from ._errors import ArgumentTypeError as ArgumentTypeError
+from ._errors import CovarianceError as CovarianceError
 from ._errors import GainConditionError as GainConditionError
 from ._errors import NonFiniteError as NonFiniteError
 from ._errors import NotEquilibriumError as NotEquilibriumError
@@ -70,6 +72,7 @@ from ._errors import NotOnManifoldError as NotOnManifoldError
 from ._errors import NotRegularError as NotRegularError
 from ._errors import NotStabilizableError as NotStabilizableError
 from ._errors import ReferenceTrajectoryError as ReferenceTrajectoryError
+from ._errors import SampleRateError as SampleRateError
 from ._errors import ShapeError as ShapeError
 from ._errors import SimulationError as SimulationError
 from ._errors import SweepFileError as SweepFileError

@@ -72,3 +72,13 @@ class SweepFileError(AmbientError, ValueError):
 class AmbientWarning(UserWarning):
     """Base class of the warnings ambient issues (chunks recomputed on resume, values the
     sweep fingerprint cannot see)."""
+
+
+class SampleRateError(AmbientError, ValueError):
+    """Sensor streams that an estimator fuses do not share one sample rate (different
+    lengths or periods); the message gives both and the fix."""
+
+
+class CovarianceError(AmbientError, ValueError):
+    """A covariance matrix is not symmetric positive definite; the message gives its
+    eigenvalues."""

@@ -1,0 +1,141 @@
+"""The estimation scenarios, each reproducible from a key: the UKF-M attitude benchmark, the
+same with a constant gyro bias, and large initial errors.
+
+**The benchmark** (as in UKF-M's attitude example): ``T = 100 s`` at 100 Hz, ``R(0) = I``; the
+body rate is ``0`` for ``t < 2 s`` and ``(0, 0, 10 deg/s)`` after, and the truth propagates as
+``R_k = R_{k-1} exp(omega_{k-1} dt)``; sensors from
+[``benchmark_sensors``][ambient.estimation.benchmark_sensors]; initial estimate
+``R(0) exp(10 deg N(0, I))`` with ``P0 = (10 deg)^2 I``.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._errors import ArgumentError
+from .._validate import positive_int, positive_number
+from ..manifolds import so3
+from .sensors import SensorData, SensorModel, benchmark_sensors, measure
+
+DEG = float(np.pi / 180.0)
+
+
+class Scenario(eqx.Module):
+    """One run: the truth, the sensor data and the initial estimate.
+
+    - ``ts``: shape ``(N+1,)``; ``R``: true rotations, ``(N+1, 3, 3)``; ``Omega``: true body
+      rates, ``(N+1, 3)``; ``bias``: the true gyro bias, ``(N+1, 3)``.
+    - ``data``: the [``SensorData``][ambient.estimation.SensorData].
+    - ``R0_hat``: the initial estimate, ``(3, 3)``; ``P0``: its covariance in the body-frame
+      error ``R = R_hat exp(dtheta)``, ``(3, 3)``.
+    """
+
+    ts: jax.Array
+    R: jax.Array
+    Omega: jax.Array
+    bias: jax.Array
+    data: SensorData
+    R0_hat: jax.Array
+    P0: jax.Array
+
+
+def benchmark_rates(num_steps: int, dt: float) -> jax.Array:
+    """The benchmark's body rates: ``0`` before ``t = 2 s``, ``(0, 0, 10 deg/s)`` after;
+    shape ``(num_steps + 1, 3)``."""
+    ts = dt * np.arange(num_steps + 1)
+    w = np.zeros((num_steps + 1, 3))
+    w[ts >= 2.0 - 1e-9, 2] = 10.0 * DEG
+    return jnp.asarray(w)
+
+
+def propagate_truth(R0, Omegas, dt: float) -> jax.Array:
+    """``R_k = R_{k-1} exp(Omega_{k-1} dt)`` from ``R0``: shape ``(N+1, 3, 3)``."""
+
+    def step(R, w):
+        R = R @ so3.exp(w * dt)
+        return R, R
+
+    _, Rs = jax.lax.scan(step, R0, Omegas[:-1])
+    return jnp.concatenate([R0[None], Rs])
+
+
+def initial_estimate(key, R0, mode: str, value: float) -> jax.Array:
+    """``R0 exp(w)`` with ``w = value * N(0, I)`` (``mode="gaussian"``, ``value`` in rad),
+    ``w = value * u`` for a uniform unit axis ``u`` (``mode="angle"``), or a Haar-uniform
+    rotation (``mode="haar"``)."""
+    if mode == "gaussian":
+        return R0 @ so3.exp(value * jax.random.normal(key, (3,)))
+    if mode == "angle":
+        u = jax.random.normal(key, (3,))
+        return R0 @ so3.exp(value * u / jnp.linalg.norm(u))
+    if mode == "haar":
+        return so3.random(key)
+    raise ArgumentError(f"mode must be 'gaussian', 'angle' or 'haar', got {mode!r}.")
+
+
+def scenario(
+    key,
+    sensors: SensorModel | None = None,
+    *,
+    duration: float = 100.0,
+    initial: str = "gaussian",
+    initial_error: float = 10.0 * DEG,
+    P0_std: float = 10.0 * DEG,
+) -> Scenario:
+    """One run of the benchmark trajectory with ``sensors`` (default
+    [``benchmark_sensors``][ambient.estimation.benchmark_sensors]) and an initial error drawn as
+    ``initial`` says (see [``initial_estimate``][ambient.estimation.initial_estimate]).
+
+    Traceable in ``key`` (``jax.vmap(lambda k: scenario(k, ...))(keys)`` draws a batch);
+    ``duration``, ``initial`` and the rest are static.
+    """
+    sensors = benchmark_sensors() if sensors is None else sensors
+    positive_number("duration", duration)
+    positive_number("P0_std", P0_std)
+    n = positive_int("duration / dt", int(round(duration / sensors.dt)))
+    k_meas, k_init = jax.random.split(key)
+    Omegas = benchmark_rates(n, sensors.dt)
+    R0 = jnp.eye(3)
+    Rs = propagate_truth(R0, Omegas, sensors.dt)
+    data, bias = measure(k_meas, Rs, Omegas, sensors)
+    return Scenario(
+        jnp.arange(n + 1) * sensors.dt,
+        Rs,
+        Omegas,
+        bias,
+        data,
+        initial_estimate(k_init, R0, initial, initial_error),
+        (P0_std**2) * jnp.eye(3),
+    )
+
+
+def benchmark(key, *, duration: float = 100.0) -> Scenario:
+    """The UKF-M attitude benchmark (module docstring), one run."""
+    return scenario(key, benchmark_sensors(), duration=duration)
+
+
+def bias_scenario(key, *, bias_std: float = 1.0 * DEG, duration: float = 100.0) -> Scenario:
+    """The benchmark with a constant gyro bias drawn per run, ``bias_std`` rad/s per axis."""
+    return scenario(key, benchmark_sensors(bias_std=bias_std), duration=duration)
+
+
+def large_error_scenario(
+    key, angle_deg: float | None, *, noise: bool = True, duration: float = 100.0
+) -> Scenario:
+    """The benchmark trajectory from an initial error of ``angle_deg`` degrees about a uniform
+    axis (``None``: a Haar-uniform initial estimate), with or without sensor noise."""
+    sensors = benchmark_sensors()
+    sensors = sensors if noise else sensors.noiseless()
+    if angle_deg is None:
+        return scenario(key, sensors, duration=duration, initial="haar", P0_std=np.pi)
+    return scenario(
+        key,
+        sensors,
+        duration=duration,
+        initial="angle",
+        initial_error=angle_deg * DEG,
+        P0_std=max(10.0, float(angle_deg)) * DEG,
+    )

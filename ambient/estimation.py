@@ -1,0 +1,23 @@
+"""Attitude estimation on the ambient embedding (issue 18): sensors, scenarios, estimators.
+
+The sensors and scenarios act on arrays of rotations and body rates, so they serve any model
+whose state holds a rotation.
+"""
+
+from ._estimation.scenarios import Scenario as Scenario
+from ._estimation.scenarios import benchmark as benchmark
+from ._estimation.scenarios import benchmark_rates as benchmark_rates
+from ._estimation.scenarios import bias_scenario as bias_scenario
+from ._estimation.scenarios import initial_estimate as initial_estimate
+from ._estimation.scenarios import large_error_scenario as large_error_scenario
+from ._estimation.scenarios import propagate_truth as propagate_truth
+from ._estimation.scenarios import scenario as scenario
+from ._estimation.sensors import SensorData as SensorData
+from ._estimation.sensors import SensorModel as SensorModel
+from ._estimation.sensors import attitude_of as attitude_of
+from ._estimation.sensors import benchmark_sensors as benchmark_sensors
+from ._estimation.sensors import check_initial_estimate as check_initial_estimate
+from ._estimation.sensors import check_sensor_data as check_sensor_data
+from ._estimation.sensors import direction_samples as direction_samples
+from ._estimation.sensors import gyro_samples as gyro_samples
+from ._estimation.sensors import measure as measure
