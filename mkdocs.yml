@@ -43,6 +43,7 @@ nav:
       - ambient.spherical_pendulum: api/spherical_pendulum.md
       - ambient.quadrotor: api/quadrotor.md
       - ambient.estimation: api/estimation.md
+      - ambient.experiments: api/experiments.md
       - ambient.so3: api/so3.md
       - ambient.sphere: api/sphere.md
       - ambient.plot: api/plot.md
