@@ -32,6 +32,11 @@ from ._batch.tune import Parametrization as Parametrization
 from ._batch.tune import TuneResult as TuneResult
 from ._batch.tune import tune as tune
 
+# JAX's persistent compilation cache
+from ._cache import compilation_cache_dir as compilation_cache_dir
+from ._cache import default_cache_dir as default_cache_dir
+from ._cache import enable_compilation_cache as enable_compilation_cache
+
 # the contract and the modified system
 from ._core.constrained import ConstrainedSystem as ConstrainedSystem
 from ._core.controller import AbstractController as AbstractController

@@ -96,12 +96,25 @@ def main(argv: list[str] | None = None) -> int:
 def entry() -> None:
     """The ``ambient`` program: ``main`` in a process of its own, which may opt in to
     XLA's process-wide multi-output fusion for the fast batch path (``AMBIENT_XLA_FUSION=0``:
-    do not)."""
+    do not) and keeps compiled programs in JAX's persistent cache, in a per-user folder
+    (``AMBIENT_CACHE=0``: do not; ``AMBIENT_CACHE_DIR``: another folder)."""
     if os.environ.get("AMBIENT_XLA_FUSION", "1") != "0":
         from .._batch.fast import enable_multi_output_fusion
 
         enable_multi_output_fusion(quiet=True)
+    _enable_cache()
     sys.exit(main())
+
+
+def _enable_cache() -> None:
+    from .._cache import CACHE_SWITCH_VARIABLE, enable_compilation_cache
+
+    if os.environ.get(CACHE_SWITCH_VARIABLE, "1") == "0":
+        return
+    try:
+        enable_compilation_cache()
+    except AmbientError as e:  # an unwritable home must not stop the program: only slower
+        print(f"ambient: warning: compilation cache off: {e}", file=sys.stderr)
 
 
 if __name__ == "__main__":
