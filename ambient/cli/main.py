@@ -99,7 +99,7 @@ def entry() -> None:
     do not) and keeps compiled programs in JAX's persistent cache, in a per-user folder
     (``AMBIENT_CACHE=0``: do not; ``AMBIENT_CACHE_DIR``: another folder)."""
     if os.environ.get("AMBIENT_XLA_FUSION", "1") != "0":
-        from .._batch.fast import enable_multi_output_fusion
+        from .._simulation.scalarize import enable_multi_output_fusion
 
         enable_multi_output_fusion(quiet=True)
     _enable_cache()
