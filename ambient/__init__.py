@@ -25,6 +25,11 @@ from ._batch.states import SampledStates as SampledStates
 from ._batch.sweep import load_batch as load_batch
 from ._batch.sweep import simulate_batch as simulate_batch
 
+# JAX's persistent compilation cache
+from ._cache import compilation_cache_dir as compilation_cache_dir
+from ._cache import default_cache_dir as default_cache_dir
+from ._cache import enable_compilation_cache as enable_compilation_cache
+
 # the contract and the modified system
 from ._core.constrained import ConstrainedSystem as ConstrainedSystem
 from ._core.controller import AbstractController as AbstractController
