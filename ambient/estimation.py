@@ -4,6 +4,11 @@ The sensors and scenarios act on arrays of rotations and body rates, so they ser
 whose state holds a rotation.
 """
 
+from ._estimation.base import AbstractAttitudeEstimator as AbstractAttitudeEstimator
+from ._estimation.base import Estimates as Estimates
+from ._estimation.base import EstimatorState as EstimatorState
+from ._estimation.mahony import Mahony as Mahony
+from ._estimation.mekf import MEKF as MEKF
 from ._estimation.scenarios import Scenario as Scenario
 from ._estimation.scenarios import benchmark as benchmark
 from ._estimation.scenarios import benchmark_rates as benchmark_rates

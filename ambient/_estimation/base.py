@@ -1,0 +1,137 @@
+"""What every attitude estimator shares: its state, one step, and a run over sensor data.
+
+An estimator is a pure ``init``/``step`` pair over an
+[``EstimatorState``][ambient.estimation.EstimatorState], written for one run; a run is one
+``jax.lax.scan`` over the samples, and many runs are ``jax.vmap`` over it. At step ``k`` the
+estimator propagates with the previous gyro sample ``omega_m[k-1]`` and then corrects with the
+current directions ``y[k]`` (the UKF-M benchmark's order).
+"""
+
+from __future__ import annotations
+
+import abc
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._validate import is_concrete
+from ..manifolds import so3
+from .sensors import SensorData, SensorModel, check_initial_estimate, check_sensor_data
+
+DEFAULT_P0_STD = float(np.deg2rad(10.0))
+
+
+class EstimatorState(eqx.Module):
+    """An estimator's state after a step.
+
+    - ``R``: the attitude estimate, shape ``(3, 3)`` (for the ambient estimators a point of
+      R^{3x3} that the constraint term keeps near SO(3); for the others a rotation).
+    - ``b``: the gyro-bias estimate, shape ``(3,)`` (zero when the bias is not estimated).
+    - ``P``: the filter's covariance in its own coordinates, shape ``(m, m)``; ``(0, 0)`` for
+      observers.
+    """
+
+    R: jax.Array
+    b: jax.Array
+    P: jax.Array
+
+
+class Estimates(eqx.Module):
+    """A run's estimates at ``t_k = k dt``, ``k = 0..N``.
+
+    - ``R_hat``: shape ``(N+1, 3, 3)``; ``b_hat``: ``(N+1, 3)``.
+    - ``P``: the attitude covariance in the body-frame error ``R = R_hat exp(dtheta)``,
+      ``(N+1, 3, 3)`` (NaN for observers, which carry none).
+    - ``drift``: ``||R_hat^T R_hat - I||``, ``(N+1,)``.
+    """
+
+    R_hat: jax.Array
+    b_hat: jax.Array
+    P: jax.Array
+    drift: jax.Array
+
+
+class AbstractAttitudeEstimator(eqx.Module):
+    """An attitude estimator driven by a gyro and direction sensors.
+
+    Subclasses give ``sensors`` (the [``SensorModel``][ambient.estimation.SensorModel] they
+    assume), [``init``][ambient.estimation.AbstractAttitudeEstimator.init],
+    [``step``][ambient.estimation.AbstractAttitudeEstimator.step] and
+    [``attitude_covariance``][ambient.estimation.AbstractAttitudeEstimator.attitude_covariance].
+    """
+
+    sensors: eqx.AbstractVar[SensorModel]
+
+    @abc.abstractmethod
+    def init(self, R0_hat, P0) -> EstimatorState:
+        """The state at ``t = 0`` from the initial estimate ``R0_hat`` (shape ``(3, 3)``) and
+        its covariance ``P0`` in the body-frame error (shape ``(3, 3)``)."""
+
+    @abc.abstractmethod
+    def step(self, state: EstimatorState, gyro_prev, directions) -> EstimatorState:
+        """One sample period: propagate with ``gyro_prev`` (shape ``(3,)``), then correct with
+        ``directions`` (shape ``(p, 3)``)."""
+
+    def attitude_covariance(self, state: EstimatorState) -> jax.Array:
+        """The attitude covariance in the body-frame error ``R = R_hat exp(dtheta)``, shape
+        ``(3, 3)`` (default NaN: an observer has none)."""
+        return jnp.full((3, 3), jnp.nan)
+
+    def bias_prior(self) -> jax.Array:
+        """The covariance of the initial bias estimate ``b_hat(0) = 0``, shape ``(3, 3)``:
+        ``bias_std^2 I`` of the sensors, or ``(1 deg/s)^2 I`` when they name none."""
+        std = self.sensors.bias_std if self.sensors.bias_std > 0 else float(np.deg2rad(1.0))
+        return std**2 * jnp.eye(3)
+
+    def run(self, data: SensorData, R0_hat, P0=None) -> Estimates:
+        """Filter one run of ``data`` from ``R0_hat`` (shape ``(3, 3)``) with initial covariance
+        ``P0`` (shape ``(3, 3)``, default ``(10 deg)^2 I``).
+
+        Concrete inputs are checked first; under ``jax.vmap`` (a batch of runs) only shapes
+        are.
+
+        **Raises:** [``SampleRateError``][ambient.SampleRateError],
+        [``NonFiniteError``][ambient.NonFiniteError] (NaN samples),
+        [``NotOnManifoldError``][ambient.NotOnManifoldError] (``R0_hat`` not a rotation),
+        [``CovarianceError``][ambient.CovarianceError] (``P0`` not SPD),
+        [``ShapeError``][ambient.ShapeError].
+        """
+        check_sensor_data(data, self.sensors)
+        if is_concrete(R0_hat) and (P0 is None or is_concrete(P0)):
+            R0_hat, P0 = check_initial_estimate(R0_hat, P0)
+        P0 = DEFAULT_P0_STD**2 * jnp.eye(3) if P0 is None else jnp.asarray(P0)
+        return _run(self, data, jnp.asarray(R0_hat, dtype=jnp.float64), P0)
+
+
+def _record(estimator: AbstractAttitudeEstimator, s: EstimatorState):
+    return s.R, s.b, estimator.attitude_covariance(s), so3.orthogonality_error(s.R)
+
+
+@eqx.filter_jit
+def _run(estimator: AbstractAttitudeEstimator, data: SensorData, R0_hat, P0) -> Estimates:
+    s0 = estimator.init(R0_hat, P0)
+
+    def body(s, inputs):
+        gyro_prev, y = inputs
+        s = estimator.step(s, gyro_prev, y)
+        return s, _record(estimator, s)
+
+    _, hist = jax.lax.scan(body, s0, (data.gyro[:-1], data.directions[1:]))
+    first = _record(estimator, s0)
+    R, b, P, drift = (jnp.concatenate([f[None], h]) for f, h in zip(first, hist, strict=True))
+    return Estimates(R, b, P, drift)
+
+
+def direction_noise(sensors: SensorModel) -> jax.Array:
+    """The stacked direction-noise covariance ``diag(sigma_i^2 I_3)``, shape ``(3p, 3p)``."""
+    return jnp.diag(jnp.repeat(sensors.direction_std**2, 3))
+
+
+def joseph_update(P, H, K, Rm):
+    """``(I - K H) P (I - K H)^T + K Rm K^T``: the covariance after a Kalman update, symmetric
+    and positive semi-definite by construction."""
+    IKH = jnp.eye(P.shape[0]) - K @ H
+    P = IKH @ P @ IKH.T + K @ Rm @ K.T
+    return 0.5 * (P + P.T)
