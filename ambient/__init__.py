@@ -11,15 +11,12 @@ lives in its own namespace ([``ambient.rigid_body``][], [``ambient.spherical_pen
 """
 
 from . import _config  # noqa: F401  (enables float64 before anything else runs)
+from . import estimation as estimation  # noqa: E402
 from . import quadrotor as quadrotor  # noqa: E402
 from . import rigid_body as rigid_body  # noqa: E402
 from . import spherical_pendulum as spherical_pendulum  # noqa: E402
 
-# batch and report; the differentiable Monte-Carlo cost and gain tuning
-from ._batch.fast import enable_multi_output_fusion as enable_multi_output_fusion
-from ._batch.grad import MonteCarloCost as MonteCarloCost
-from ._batch.grad import QuadraticMetricCost as QuadraticMetricCost
-from ._batch.grad import trajectory_cost as trajectory_cost
+# batch and report
 from ._batch.report import VerificationReport as VerificationReport
 from ._batch.report import binomial_interval as binomial_interval
 from ._batch.report import verification_report as verification_report
@@ -27,10 +24,11 @@ from ._batch.result import BatchResult as BatchResult
 from ._batch.states import SampledStates as SampledStates
 from ._batch.sweep import load_batch as load_batch
 from ._batch.sweep import simulate_batch as simulate_batch
-from ._batch.tune import LQRWeights as LQRWeights
-from ._batch.tune import Parametrization as Parametrization
-from ._batch.tune import TuneResult as TuneResult
-from ._batch.tune import tune as tune
+
+# JAX's persistent compilation cache
+from ._cache import compilation_cache_dir as compilation_cache_dir
+from ._cache import default_cache_dir as default_cache_dir
+from ._cache import enable_compilation_cache as enable_compilation_cache
 
 # the contract and the modified system
 from ._core.constrained import ConstrainedSystem as ConstrainedSystem
@@ -63,6 +61,7 @@ from ._errors import AmbientError as AmbientError
 from ._errors import AmbientWarning as AmbientWarning
 from ._errors import ArgumentError as ArgumentError
 from ._errors import ArgumentTypeError as ArgumentTypeError
+from ._errors import CovarianceError as CovarianceError
 from ._errors import FastPathWarning as FastPathWarning
 from ._errors import FileAccessError as FileAccessError
 from ._errors import GainConditionError as GainConditionError
@@ -74,6 +73,7 @@ from ._errors import NotRegularError as NotRegularError
 from ._errors import NotStabilizableError as NotStabilizableError
 from ._errors import PolePlacementError as PolePlacementError
 from ._errors import ReferenceTrajectoryError as ReferenceTrajectoryError
+from ._errors import SampleRateError as SampleRateError
 from ._errors import ShapeError as ShapeError
 from ._errors import SimulationError as SimulationError
 from ._errors import SweepFileError as SweepFileError
@@ -84,12 +84,21 @@ from ._errors import UnstableStepError as UnstableStepError
 
 # simulation
 from ._simulation.options import SolveOptions as SolveOptions
+from ._simulation.scalarize import enable_multi_output_fusion as enable_multi_output_fusion
 from ._simulation.simulate import simulate as simulate
 from ._simulation.simulate import solve_closed_loop as solve_closed_loop
 from ._simulation.solvers import RK4 as RK4
 from ._simulation.stability import stable_step_limit as stable_step_limit
 from ._simulation.trajectory import Trajectory as Trajectory
-from .cli.sweep import run_sweep as run_sweep
+
+# the differentiable Monte-Carlo cost and gain tuning
+from ._tune.cost import MonteCarloCost as MonteCarloCost
+from ._tune.cost import QuadraticMetricCost as QuadraticMetricCost
+from ._tune.cost import trajectory_cost as trajectory_cost
+from ._tune.tune import LQRWeights as LQRWeights
+from ._tune.tune import Parametrization as Parametrization
+from ._tune.tune import TuneResult as TuneResult
+from ._tune.tune import tune as tune
 
 # interop, manifolds and models
 from .interop.python_control import from_statespace as from_statespace

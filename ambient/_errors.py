@@ -107,3 +107,13 @@ class AmbientWarning(UserWarning):
 class FastPathWarning(AmbientWarning, RuntimeWarning):
     """The scalarized fast path is not taken (the backend started before the fusion option
     could apply, or the modules do not scalarize) and the standard path runs instead."""
+
+
+class SampleRateError(AmbientError, ValueError):
+    """Sensor streams that an estimator fuses do not share one sample rate (different
+    lengths or periods); the message gives both and the fix."""
+
+
+class CovarianceError(AmbientError, ValueError):
+    """A covariance matrix is not symmetric positive definite; the message gives its
+    eigenvalues."""

@@ -361,7 +361,7 @@ def check_symmetric_positive_definite(
     else:
         bad, what = eig[0] <= tol * scale, "positive definite"
     if bad:
-        raise error(f"{name} must be {what}; its eigenvalues are {_fmt(eig)}.{extra}")
+        raise error(f"{name} must be {what}; its eigenvalues are {format_values(eig)}.{extra}")
     return eig
 
 
@@ -373,7 +373,7 @@ def check_hurwitz(name: str, m: np.ndarray, *, what: str = "") -> np.ndarray:
         label = f" ({what})" if what else ""
         raise GainConditionError(
             f"{name}{label} must be Hurwitz, but {bad.size} of its eigenvalues have "
-            f"non-negative real part: {_fmt(bad)}."
+            f"non-negative real part: {format_values(bad)}."
         )
     return eig
 
@@ -386,7 +386,8 @@ def worst_violation(residual, tol: float) -> int | None:
     return i if not np.isfinite(r[i]) or r[i] > tol else None
 
 
-def _fmt(values) -> str:
+def format_values(values) -> str:
+    """Numbers (eigenvalues, say) as ``[a, b+cj, ...]`` to 4 significant digits, for messages."""
     vals = np.atleast_1d(values)
     parts = []
     for v in vals:
@@ -395,6 +396,3 @@ def _fmt(values) -> str:
         else:
             parts.append(f"{np.real(v):.4g}")
     return "[" + ", ".join(parts) + "]"
-
-
-format_values = _fmt

@@ -9,32 +9,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._errors import ArgumentError, ArgumentTypeError, ShapeError
-from .._validate import describe, positive_int, shape_str
+from .._errors import ArgumentTypeError, ShapeError
+from .._validate import describe, positive_int, random_key, shape_str
 from .store import digest, fingerprint
-
-
-def as_key(key, name: str = "key") -> jax.Array:
-    """A ``jax.random`` key from a key or an ``int`` seed."""
-    if isinstance(key, bool):
-        raise ArgumentTypeError(f"{name} must be a jax.random key or an int seed, got {key!r}.")
-    if isinstance(key, int | np.integer):
-        if not -(2**63) <= int(key) < 2**63:
-            raise ArgumentError(f"{name} must be an int seed in [-2^63, 2^63), got {key}.")
-        return jax.random.PRNGKey(int(key))
-    if isinstance(key, jax.Array) and jnp.issubdtype(key.dtype, jax.dtypes.prng_key):
-        return key
-    try:
-        arr = jnp.asarray(key)
-    except (TypeError, ValueError):
-        arr = None
-    if arr is None or arr.shape != (2,) or arr.dtype != jnp.uint32:
-        raise ArgumentTypeError(
-            f"{name} must be a jax.random key (jax.random.PRNGKey(seed)) or an int seed, got "
-            f"{describe(key)}."
-        )
-    return arr
-
 
 #: Rows are drawn in blocks of this many (a multiple of every SIMD width).
 BLOCK = 64
@@ -57,7 +34,7 @@ class SampledStates:
     **Arguments:**
 
     - ``sample``: a JAX function of one ``jax.random`` key returning one state, shape
-      ``(state_dim,)`` (e.g. ``ambient.cli.sweep.sample_initial_state``).
+      ``(state_dim,)`` (e.g. ``ambient.rigid_body.sample_initial_state``).
     - ``key``: a ``jax.random`` key or an ``int`` seed.
     - ``n``: the number of states, a positive integer.
 
@@ -71,7 +48,7 @@ class SampledStates:
                 f"sample must be a function of a jax.random key, got {describe(sample)}."
             )
         self.sample = sample
-        self.key = as_key(key)
+        self.key = random_key(key)
         self.n = positive_int("n", n)
 
     def __len__(self) -> int:
