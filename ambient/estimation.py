@@ -9,6 +9,11 @@ from ._estimation.base import Estimates as Estimates
 from ._estimation.base import EstimatorState as EstimatorState
 from ._estimation.mahony import Mahony as Mahony
 from ._estimation.mekf import MEKF as MEKF
+from ._estimation.observer import AmbientObserver as AmbientObserver
+from ._estimation.observer import ObserverDesign as ObserverDesign
+from ._estimation.observer import design_observer as design_observer
+from ._estimation.process import AttitudeErrorSystem as AttitudeErrorSystem
+from ._estimation.process import AttitudeKinematics as AttitudeKinematics
 from ._estimation.scenarios import Scenario as Scenario
 from ._estimation.scenarios import benchmark as benchmark
 from ._estimation.scenarios import benchmark_rates as benchmark_rates
