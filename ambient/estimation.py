@@ -7,11 +7,14 @@ whose state holds a rotation.
 from ._estimation.base import AbstractAttitudeEstimator as AbstractAttitudeEstimator
 from ._estimation.base import Estimates as Estimates
 from ._estimation.base import EstimatorState as EstimatorState
+from ._estimation.ekf import AmbientEKF as AmbientEKF
+from ._estimation.ekf import tangent_basis as tangent_basis
 from ._estimation.mahony import Mahony as Mahony
 from ._estimation.mekf import MEKF as MEKF
 from ._estimation.observer import AmbientObserver as AmbientObserver
 from ._estimation.observer import ObserverDesign as ObserverDesign
 from ._estimation.observer import design_observer as design_observer
+from ._estimation.observer import rk4_step as rk4_step
 from ._estimation.process import AttitudeErrorSystem as AttitudeErrorSystem
 from ._estimation.process import AttitudeKinematics as AttitudeKinematics
 from ._estimation.scenarios import Scenario as Scenario
