@@ -24,7 +24,7 @@ import ambient
 from ambient import rigid_body as rb
 from ambient import spherical_pendulum as sp
 from ambient._simulation import scalarize as fast
-from ambient._simulation.simulate import solve_closed_loop_status
+from ambient._simulation.solve import Integrator, closed_loop_field, solve
 
 R0 = np.diag([-1.0, -1.0, 1.0])
 REF = rb.paper_reference()
@@ -93,7 +93,7 @@ def _states(system, controller, k=3):
 
 def _field_of(dynamic, static):
     system, controller = eqx.combine(dynamic, static)
-    return fast.closed_loop_field(system, controller)
+    return closed_loop_field(system, controller)
 
 
 @pytest.mark.parametrize("name", sorted(SUPPORTED))
@@ -130,7 +130,7 @@ def test_transform_preserves_values_and_gradients(name):
 @pytest.mark.parametrize("name", sorted(UNSUPPORTED))
 def test_unsupported_primitives_are_named(name):
     system, controller = UNSUPPORTED[name]()
-    field = fast.closed_loop_field(system, controller)
+    field = closed_loop_field(system, controller)
     y = jnp.zeros(system.state_dim + controller.init_state().shape[0]).at[0].set(1.0)
     with pytest.raises(fast.Unsupported, match="lu"):
         fast.scalarize(field, jnp.zeros(()), y)
@@ -159,16 +159,19 @@ def _rigid(R, W, u, k_e=1.0):  # (rigid:tilde:eq)
 def test_unsupported_closed_loop_falls_back_with_one_warning():
     system, controller = UNSUPPORTED["TorqueFree"]()
     x0 = jnp.asarray(rb.sample_states(0, 1, rate_radius=1.0)[0])
-    args = (x0, jnp.linspace(0.0, 0.5, 3), ambient.RK4(), diffrax.ConstantStepSize(), 0.05, 16)
+    ts = jnp.linspace(0.0, 0.5, 3)
+    integrator = Integrator(ambient.RK4(), diffrax.ConstantStepSize(), 0.05, 16)
 
-    def trace(solve):
-        return jax.make_jaxpr(lambda x: solve(system, controller, x, *args[1:]))(args[0])
+    def trace(scalarized):
+        return jax.make_jaxpr(
+            lambda x: solve(system, controller, x, ts, integrator, scalarized=scalarized)
+        )(x0)
 
     fast._warned.clear()
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        ours = trace(fast.solve_closed_loop_fast_status)
-        trace(fast.solve_closed_loop_fast_status)
+        ours = trace(True)
+        trace(True)
     msgs = [str(w.message) for w in caught if "fast batch path" in str(w.message)]
     assert len(msgs) == 1 and "'lu'" in msgs[0]
     # The fallback is the standard path itself (the same compiled call), not an approximation.
@@ -176,7 +179,7 @@ def test_unsupported_closed_loop_falls_back_with_one_warning():
     def solve_calls(closed):
         return [str(e.params["jaxpr"]) for e in closed.jaxpr.eqns if "jaxpr" in e.params]
 
-    standard = solve_calls(trace(solve_closed_loop_status))
+    standard = solve_calls(trace(False))
     assert len(standard) == 1 and solve_calls(ours) == standard
 
 
@@ -235,3 +238,16 @@ def test_large_arrays_are_left_to_the_standard_path():
     np.testing.assert_array_equal(
         np.asarray(fast.scalarized(lambda x: jnp.asarray(A) @ x)(x)), A @ x
     )
+
+
+def test_the_one_read_of_a_jax_internal_exists_in_the_installed_jax():
+    # enable_multi_output_fusion must know whether JAX's backend has started; no public API
+    # says so, and scalarize._backend_started is the one place that reads JAX internals
+    # (jax._src.xla_bridge.backends_are_initialized, JAX 0.10.2). A JAX that moves it fails
+    # here, not as a silently wrong answer there.
+    from jax._src import xla_bridge
+
+    assert jax.__version__ == fast.PROBED_JAX, "re-check _backend_started on this JAX"
+    assert callable(xla_bridge.backends_are_initialized)
+    jnp.zeros(1).block_until_ready()  # this process has run JAX computations
+    assert fast._backend_started() is True

@@ -346,3 +346,28 @@ def test_plot_returns_a_figure_with_one_axis_per_metric(stabilization):
         assert len(fig.axes) == 1 and fig.axes[0].get_yscale() == "linear"
     finally:
         plt.close(fig)
+
+
+# == options as one value (issue 15) =========================================================
+
+
+def test_solve_options_as_a_value_equal_the_keyword_shortcuts():
+    ts = np.linspace(0.0, 1.0, 11)
+    opts = am.SolveOptions(solver=am.RK4(), dt=0.01)
+    by_value = am.simulate(SYS, PD, X0_STAB, ts, options=opts)
+    by_keyword = am.simulate(SYS, PD, X0_STAB, ts, solver=am.RK4(), dt=0.01)
+    np.testing.assert_array_equal(by_value.xs, by_keyword.xs)
+    # The defaults are those of the dataclass, in one place.
+    assert am.SolveOptions() == am.SolveOptions(
+        solver=diffrax.Tsit5(), dt=None, rtol=1e-9, atol=1e-10, max_steps=200_000
+    )
+    with pytest.raises(am.ArgumentError, match=r"either as options=.*\['dt'\]"):
+        am.simulate(SYS, PD, X0_STAB, ts, options=opts, dt=0.02)
+    with pytest.raises(am.ArgumentTypeError, match="'step'.*solve options are"):
+        am.simulate(SYS, PD, X0_STAB, ts, step=0.01)
+    with pytest.raises(am.ArgumentTypeError, match="options must be an ambient.SolveOptions"):
+        am.simulate(SYS, PD, X0_STAB, ts, options={"dt": 0.01})
+    with pytest.raises(am.ArgumentError, match="dt"):
+        am.SolveOptions(dt=-1.0)  # validated when built
+    with pytest.raises(am.ArgumentError, match="max_steps"):  # and against the span when used
+        am.simulate(SYS, PD, X0_STAB, ts, options=am.SolveOptions(dt=1e-3, max_steps=10))

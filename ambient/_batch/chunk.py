@@ -1,6 +1,6 @@
 """One chunk of a batched simulation: ``jax.vmap`` over the single-trajectory core.
 
-``solve_chunk`` runs [``ambient.solve_closed_loop``][] on every initial state of a chunk
+``solve_chunk`` runs the solve core (``_simulation/solve.py``) on every initial state of a chunk
 and reduces each trajectory to its summary (final state, final errors, status and times).
 The orchestration (chunks, files, resume, Dask) is [``ambient.simulate_batch``][] in
 ``sweep.py``.
@@ -12,7 +12,6 @@ import functools
 from collections.abc import Sequence
 from typing import Any
 
-import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -21,8 +20,8 @@ import numpy as np
 from .._core.controller import AbstractController
 from .._core.system import AbstractSystem
 from .._errors import ArgumentError
-from .._simulation.scalarize import FAST_COMPILER_OPTIONS, solve_closed_loop_fast_status
-from .._simulation.simulate import solve_closed_loop_status
+from .._simulation.scalarize import FAST_COMPILER_OPTIONS
+from .._simulation.solve import Integrator, solve
 from .._simulation.status import SUCCESS, classify
 from .result import CONVERGED, NOT_CONVERGED
 
@@ -38,10 +37,7 @@ class BatchSpec(eqx.Module):
     system: AbstractSystem
     controller: AbstractController
     ts: jax.Array
-    solver: diffrax.AbstractSolver
-    stepsize_controller: diffrax.AbstractStepSizeController
-    dt0: jax.Array | None  # traced, so sweeps that differ only in dt share a compilation
-    max_steps: int = eqx.field(static=True)
+    integrator: Integrator  # its dt0 traced, so sweeps that differ only in dt share a compilation
     threshold: jax.Array  # traced too
     drift_bound: jax.Array  # drift_tol, inf for none; traced
     converge_on: tuple[str, ...] = eqx.field(static=True)
@@ -49,7 +45,7 @@ class BatchSpec(eqx.Module):
     # With these, the array fields of system / controller carry one row per trajectory.
     system_batched: bool = eqx.field(static=True, default=False)
     controller_batched: bool = eqx.field(static=True, default=False)
-    # The fast path (fast.py): the scalarized closed loop, compiled with FAST_COMPILER_OPTIONS.
+    # The fast path (_simulation/scalarize.py): the scalarized closed loop, compiled with FAST_COMPILER_OPTIONS.
     fast: bool = eqx.field(static=True, default=False)
 
     def rows(self, lo: int, hi: int, size: int) -> BatchSpec:
@@ -124,17 +120,7 @@ def _equal(a: Any, b: Any) -> bool:
 def _summarize(spec: BatchSpec, system, controller, x0):
     """Run one trajectory and reduce it; written for one ``x0`` of shape ``(n,)``."""
     ts = spec.ts
-    solve = solve_closed_loop_fast_status if spec.fast else solve_closed_loop_status
-    xs, _, us, code, _ = solve(
-        system,
-        controller,
-        x0,
-        ts,
-        spec.solver,
-        spec.stepsize_controller,
-        spec.dt0,
-        spec.max_steps,
-    )
+    xs, _, us, code, _ = solve(system, controller, x0, ts, spec.integrator, scalarized=spec.fast)
     x_refs, _ = jax.vmap(controller.reference)(ts)
     metrics = jax.vmap(system.metrics)(xs, x_refs)
     err = jnp.max(jnp.stack([metrics[k] for k in spec.converge_on]), axis=0)  # (T,)

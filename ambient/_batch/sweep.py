@@ -16,7 +16,6 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -53,24 +52,18 @@ def simulate_batch(
     x0s,
     ts,
     *,
-    solver: diffrax.AbstractSolver | None = None,
-    dt: float | None = None,
-    rtol: float = 1e-9,
-    atol: float = 1e-10,
-    max_steps: int = 200_000,
+    options: SolveOptions | None = None,
     threshold: float = 1e-3,
     converge_on: Sequence[str] | None = None,
     history: bool = False,
     chunk_size: int = 1024,
-    manifold_tol: float | None = 1e-6,
-    drift_tol: float | None = 1e-3,
-    check_step: bool = True,
     directory: str | os.PathLike | None = None,
     metadata: Mapping[str, Any] | None = None,
     client=None,
     progress: bool | None = None,
     on_chunk: Callable[[int, int], None] | None = None,
     fast: bool | None = None,
+    **solve_options,
 ) -> BatchResult:
     """Simulate a closed loop from each of ``N`` initial states, in chunks.
 
@@ -92,9 +85,9 @@ def simulate_batch(
     - ``ts``: save times, shape ``(T,)``, strictly increasing, ``T >= 2``. Convergence and
       divergence times are resolved on this grid, so a coarse grid (say 101 points) with a
       fine fixed step ``dt`` is the usual choice.
-    - ``solver``, ``dt``, ``rtol``, ``atol``, ``max_steps``, ``manifold_tol``,
-      ``drift_tol``, ``check_step``: as for [``ambient.simulate``][], validated the same way
-      ([``ambient.RK4``][] with a fixed ``dt`` is the fast choice).
+    - ``options``: a [``SolveOptions``][ambient.SolveOptions], as for [``ambient.simulate``][]
+      and validated the same way ([``ambient.RK4``][] with a fixed ``dt`` is the fast choice);
+      or, instead, its fields as keywords (``**solve_options``: ``solver=``, ``dt=``, ...).
     - ``threshold``: a trajectory has converged when its error, the maximum of the metrics
       named in ``converge_on`` (a name or a sequence of names; default: all of
       ``system.metrics``), is ``<= threshold`` at every save time from ``t_converged`` to
@@ -140,17 +133,8 @@ def simulate_batch(
     [``SweepMismatchError``][ambient.SweepMismatchError] when ``directory`` holds a different
     sweep; [``SweepFileError``][ambient.SweepFileError] when its manifest cannot be read.
     """
-    opts = SolveOptions.create(
-        ts,
-        solver=solver,
-        dt=dt,
-        rtol=rtol,
-        atol=atol,
-        max_steps=max_steps,
-        manifold_tol=manifold_tol,
-        drift_tol=drift_tol,
-        check_step=check_step,
-    )
+    opts = SolveOptions.collect(options, solve_options)
+    ts = opts.check_span(ts)
     systems, n_systems = _one_or_many(system, AbstractSystem, "system")
     controllers, n_controllers = _one_or_many(controller, AbstractController, "controller")
     batched = n_systems > 0
@@ -169,11 +153,11 @@ def simulate_batch(
         raise ArgumentTypeError(f"history must be True or False, got {describe(history)}.")
     if on_chunk is not None and not callable(on_chunk):
         raise ArgumentTypeError(f"on_chunk must be callable or None, got {describe(on_chunk)}.")
-    names = list(first_system.metrics(states.first, first_controller.reference(opts.ts[0])[0]))
+    names = list(first_system.metrics(states.first, first_controller.reference(ts[0])[0]))
     converge_on = _metric_names(converge_on, names)
     size = int(min(chunk_size, n))
     n_chunks = -(-n // size)
-    _check_size(n, size, n_chunks, first_system, len(names), opts.ts.shape[0], bool(history))
+    _check_size(n, size, n_chunks, first_system, len(names), ts.shape[0], bool(history))
 
     def bounds(i: int) -> tuple[int, int]:
         return i * size, min((i + 1) * size, n)
@@ -196,11 +180,8 @@ def simulate_batch(
     spec = BatchSpec(
         system=systems,
         controller=controllers,
-        ts=opts.ts,
-        solver=opts.solver,
-        stepsize_controller=opts.stepsize_controller,
-        dt0=opts.dt0,
-        max_steps=opts.max_steps,
+        ts=ts,
+        integrator=opts.integrator(),
         threshold=jnp.asarray(threshold, dtype=jnp.float64),
         drift_bound=opts.drift_bound,
         converge_on=converge_on,
@@ -222,6 +203,7 @@ def simulate_batch(
         params = {
             "n_trajectories": n,
             "chunk_size": size,
+            "ts": np.asarray(ts).tolist(),
             **opts.to_json(),
             "threshold": float(threshold),
             "converge_on": list(converge_on),
@@ -255,7 +237,7 @@ def simulate_batch(
             store.close()
     return BatchResult.from_chunks(
         [chunks[i] for i in range(n_chunks)],
-        opts.ts,
+        ts,
         threshold,
         converge_on,
         _primary(first_system),

@@ -1,10 +1,13 @@
-"""The options that every simulation shares, validated once for [``ambient.simulate``][] and
-[``ambient.simulate_batch``][]."""
+"""The options that every simulation shares: one value, [``SolveOptions``][ambient.SolveOptions],
+validated once when it is built and taken by [``ambient.simulate``][],
+[``ambient.simulate_batch``][] and [``ambient.MonteCarloCost``][]."""
 
 from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
+from typing import Any
 
 import diffrax
 import jax
@@ -13,6 +16,7 @@ import numpy as np
 
 from .._errors import ArgumentError, ArgumentTypeError, ShapeError
 from .._validate import as_real_array, check_finite, positive_int, positive_number, shape_str
+from .solve import Integrator
 from .solvers import RK4
 
 
@@ -35,18 +39,20 @@ def check_ts(ts) -> jax.Array:
 
 @dataclasses.dataclass(frozen=True)
 class SolveOptions:
-    """How a closed loop is integrated and checked; build it with
-    [``create``][ambient.SolveOptions.create].
+    """How a closed loop is integrated and checked, validated when it is built (like diffrax's
+    ``PIDController``): ``ambient.simulate(system, controller, x0, ts,
+    options=ambient.SolveOptions(solver=ambient.RK4(), dt=0.01))``. The entry points also take
+    each field as a keyword shortcut (``simulate(..., solver=ambient.RK4(), dt=0.01)``); the
+    defaults are these, in this one place.
 
     **Attributes:**
 
-    - ``ts``: save times, shape ``(T,)``, strictly increasing, ``T >= 2``.
     - ``solver``: a diffrax solver (default ``diffrax.Tsit5``).
     - ``dt``: ``None`` for adaptive steps with ``rtol``/``atol``, or a fixed step ``> 0``
-      no longer than ``ts[-1] - ts[0]``.
+      (no longer than the time span of the run it is used for).
     - ``rtol``, ``atol``: positive tolerances of adaptive stepping.
     - ``max_steps``: a positive integer, the solver's step limit. A fixed step that needs
-      more steps than this is refused before the run.
+      more steps than this over a run's span is refused before the run.
     - ``manifold_tol``: how far an initial state may be from the state manifold (a number
       ``>= 0``), or ``None`` to allow any.
     - ``drift_tol``: how far the manifold error
@@ -56,74 +62,105 @@ class SolveOptions:
     - ``check_step``: refuse ([``UnstableStepError``][ambient.UnstableStepError]) a fixed ``dt``
       outside the solver's stability region for the constraint term's modes normal to M (see
       [``ambient.stable_step_limit``][]); ``False`` runs it anyway, to study the instability.
+
+    **Raises:** [``ArgumentError``][ambient.ArgumentError] (a ``ValueError``) or
+    [``ArgumentTypeError``][ambient.ArgumentTypeError] (a ``TypeError``) naming the offending
+    option.
     """
 
-    ts: jax.Array
-    solver: diffrax.AbstractSolver
-    dt: float | None
-    rtol: float
-    atol: float
-    max_steps: int
-    manifold_tol: float | None
+    solver: diffrax.AbstractSolver = dataclasses.field(default_factory=diffrax.Tsit5)
+    dt: float | None = None
+    rtol: float = 1e-9
+    atol: float = 1e-10
+    max_steps: int = 200_000
+    manifold_tol: float | None = 1e-6
     drift_tol: float | None = 1e-3
     check_step: bool = True
 
-    @classmethod
-    def create(
-        cls,
-        ts,
-        *,
-        solver: diffrax.AbstractSolver | None = None,
-        dt: float | None = None,
-        rtol: float = 1e-9,
-        atol: float = 1e-10,
-        max_steps: int = 200_000,
-        manifold_tol: float | None = 1e-6,
-        drift_tol: float | None = 1e-3,
-        check_step: bool = True,
-    ) -> SolveOptions:
-        """Validate every option.
-
-        **Raises:** [``ArgumentError``][ambient.ArgumentError] (a ``ValueError``) or
-        [``ArgumentTypeError``][ambient.ArgumentTypeError] (a ``TypeError``) naming the offending
-        option; [``ShapeError``][ambient.ShapeError], [``NonFiniteError``][ambient.NonFiniteError]
-        for ``ts``.
-        """
-        ts = check_ts(ts)
-        solver = diffrax.Tsit5() if solver is None else solver
+    def __post_init__(self):
+        solver = diffrax.Tsit5() if self.solver is None else self.solver
         if not isinstance(solver, diffrax.AbstractSolver):
             raise ArgumentTypeError(
                 f"solver must be a diffrax solver (diffrax.Tsit5(), ambient.RK4(), ...), got "
                 f"{type(solver).__name__}."
             )
-        span = float(ts[-1] - ts[0])
-        max_steps = positive_int("max_steps", max_steps)
+        dt = self.dt
         if dt is not None:
             dt = float(positive_number("dt", dt, allow_none=True))
-            if dt > span:
-                raise ArgumentError(
-                    f"dt = {dt!r} is longer than the whole time span ts[-1] - ts[0] = {span:g}; "
-                    "a fixed step must fit in it (take dt <= the span, or a finer one)."
-                )
-            needed = math.ceil(span / dt * (1 - 1e-12))
-            if needed > max_steps:
-                raise ArgumentError(
-                    f"dt = {dt:g} over [{float(ts[0]):g}, {float(ts[-1]):g}] takes {needed} "
-                    f"steps, more than max_steps = {max_steps}; raise max_steps to at least "
-                    f"{needed} or take a larger dt."
-                )
         elif isinstance(solver, RK4):
             raise ArgumentError("RK4 has no error estimate: give a fixed step dt=... to use it.")
-        rtol, atol = positive_number("rtol", rtol), positive_number("atol", atol)
-        manifold_tol = positive_number(
-            "manifold_tol", manifold_tol, allow_zero=True, allow_none=True
-        )
-        drift_tol = positive_number("drift_tol", drift_tol, allow_zero=True, allow_none=True)
-        if not isinstance(check_step, bool | np.bool_):
-            raise ArgumentTypeError(f"check_step must be True or False, got {check_step!r}.")
-        return cls(
-            ts, solver, dt, rtol, atol, max_steps, manifold_tol, drift_tol, bool(check_step)
-        )
+        if not isinstance(self.check_step, bool | np.bool_):
+            raise ArgumentTypeError(f"check_step must be True or False, got {self.check_step!r}.")
+        tol = {"allow_zero": True, "allow_none": True}
+        values = {
+            "solver": solver,
+            "dt": dt,
+            "rtol": positive_number("rtol", self.rtol),
+            "atol": positive_number("atol", self.atol),
+            "max_steps": positive_int("max_steps", self.max_steps),
+            "manifold_tol": positive_number("manifold_tol", self.manifold_tol, **tol),
+            "drift_tol": positive_number("drift_tol", self.drift_tol, **tol),
+            "check_step": bool(self.check_step),
+        }
+        for name, value in values.items():
+            object.__setattr__(self, name, value)
+
+    @classmethod
+    def collect(
+        cls, options: SolveOptions | None, shortcuts: Mapping[str, Any], **defaults
+    ) -> SolveOptions:
+        """``options``, or the keyword ``shortcuts`` of an entry point collected into one
+        (over ``defaults``, an entry point's own defaults such as the cost's RK4).
+
+        **Raises:** [``ArgumentError``][ambient.ArgumentError] when both are given;
+        [``ArgumentTypeError``][ambient.ArgumentTypeError] for an unknown keyword or an
+        ``options`` that is not a ``SolveOptions``.
+        """
+        known = [f.name for f in dataclasses.fields(cls)]
+        unknown = [k for k in shortcuts if k not in known]
+        if unknown:
+            raise ArgumentTypeError(
+                f"unexpected keyword argument {unknown[0]!r}; the solve options are {known}."
+            )
+        if options is None:
+            return cls(**{**defaults, **shortcuts})
+        if not isinstance(options, cls):
+            raise ArgumentTypeError(
+                f"options must be an ambient.SolveOptions, got {type(options).__name__}."
+            )
+        if shortcuts:
+            raise ArgumentError(
+                f"give the solve options either as options=SolveOptions(...) or as keywords, "
+                f"not both: options= was given with {sorted(shortcuts)}."
+            )
+        return options
+
+    def check_span(self, ts) -> jax.Array:
+        """``ts`` checked (``check_ts``) and checked against these options: a fixed step must
+        fit in ``[ts[0], ts[-1]]`` within ``max_steps`` steps.
+
+        **Returns:** ``ts`` as a float64 array of shape ``(T,)``.
+
+        **Raises:** [``ShapeError``][ambient.ShapeError],
+        [``NonFiniteError``][ambient.NonFiniteError], [``ArgumentError``][ambient.ArgumentError].
+        """
+        ts = check_ts(ts)
+        if self.dt is None:
+            return ts
+        span, dt = float(ts[-1] - ts[0]), self.dt
+        if dt > span:
+            raise ArgumentError(
+                f"dt = {dt!r} is longer than the whole time span ts[-1] - ts[0] = {span:g}; "
+                "a fixed step must fit in it (take dt <= the span, or a finer one)."
+            )
+        needed = math.ceil(span / dt * (1 - 1e-12))
+        if needed > self.max_steps:
+            raise ArgumentError(
+                f"dt = {dt:g} over [{float(ts[0]):g}, {float(ts[-1]):g}] takes {needed} "
+                f"steps, more than max_steps = {self.max_steps}; raise max_steps to at least "
+                f"{needed} or take a larger dt."
+            )
+        return ts
 
     @property
     def stepsize_controller(self) -> diffrax.AbstractStepSizeController:
@@ -142,10 +179,13 @@ class SolveOptions:
         """``drift_tol`` as a traced array (``inf`` for ``None``)."""
         return jnp.asarray(np.inf if self.drift_tol is None else self.drift_tol, jnp.float64)
 
+    def integrator(self, adjoint: diffrax.AbstractAdjoint | None = None) -> Integrator:
+        """The diffrax part of these options, as the solve core takes it."""
+        return Integrator(self.solver, self.stepsize_controller, self.dt0, self.max_steps, adjoint)
+
     def to_json(self) -> dict:
         """The options as JSON values (for a sweep's manifest)."""
         return {
-            "ts": np.asarray(self.ts).tolist(),
             "solver": type(self.solver).__name__,
             "dt": self.dt,
             "rtol": None if self.dt is not None else self.rtol,

@@ -7,8 +7,8 @@ times the arithmetic. ``scalarize`` removes them without a second batched code p
 re-traces the user's single-trajectory function (its jaxpr) with every array replaced by a
 NumPy object array of JAX scalars, so a matrix product becomes explicit sums of products and
 ``jax.vmap`` of the result emits one ``(N,)`` operation per scalar operation.
-``solve_closed_loop_fast`` then carries the solver state as a tuple of per-component
-scalars (one ``(N,)`` row each under ``vmap``).
+``scalarized_term`` then carries the solver state as a tuple of per-component scalars (one
+``(N,)`` row each under ``vmap``); the solve core (``solve.py``) integrates it.
 
 Every primitive is re-emitted with its own ``bind`` on scalars, so values are those of the
 original function up to the order of the sums of a matrix product (products with a
@@ -16,8 +16,8 @@ structural zero, such as the zeros of ``hat(Omega)``, are dropped, as a sparse p
 a non-finite state still propagates through the remaining terms and is flagged). Primitives
 without a scalar rule (``lu``, ``custom_linear_solve``, ``custom_jvp_call``, loops, ...) and arrays
 larger than ``MAX_SCALARIZED_SIZE`` elements raise
-``Unsupported``; ``solve_closed_loop_fast`` then warns once and runs
-[``ambient.solve_closed_loop``][] instead, so the result is never wrong.
+``Unsupported``; the solve core then warns once and runs the standard path instead, so the
+result is never wrong.
 """
 
 from __future__ import annotations
@@ -33,11 +33,6 @@ import jax.extend as jex
 import jax.numpy as jnp
 import numpy as np
 from jax import lax
-
-from .._core.controller import AbstractController
-from .._core.system import AbstractSystem
-from .simulate import solve_closed_loop_status
-from .status import SUCCESS, solver_code
 
 #: XLA:CPU options of the fast path's compilations (per compilation, not process-wide).
 #: Fast math lets LLVM contract multiply-adds and reassociate; NaN, infinity and division are
@@ -98,12 +93,22 @@ def multi_output_fusion_enabled() -> bool:
     return _FUSION in os.environ.get("XLA_FLAGS", "")
 
 
+#: The JAX release whose internals ``_backend_started`` reads (no public JAX API says whether
+#: the backend has started); tests/test_fast.py fails when the installed JAX differs in that.
+PROBED_JAX = "0.10.2"
+
+
 def _backend_started() -> bool:
+    """Whether JAX's backends are running: the one read of a JAX internal
+    (``jax._src.xla_bridge.backends_are_initialized``, JAX ``PROBED_JAX``), guarded: a JAX
+    without it counts as started, so ``enable_multi_output_fusion`` warns and changes nothing."""
     try:
         from jax._src import xla_bridge
-    except ImportError:  # pragma: no cover - a jax without the module: assume started
+
+        probe = xla_bridge.backends_are_initialized
+    except (ImportError, AttributeError):  # pragma: no cover - another JAX
         return True
-    return bool(getattr(xla_bridge, "_backends", True))
+    return bool(probe())
 
 
 class Unsupported(Exception):
@@ -463,101 +468,40 @@ def scalarized(fn: Callable) -> Callable:
 _warned: set[str] = set()
 
 
-def _warn_once(reason: str) -> None:
+def warn_fallback(reason: str) -> None:
+    """Warn once per ``reason`` that a closed loop runs the standard path instead."""
     if reason not in _warned:
         _warned.add(reason)
         warnings.warn(
             f"ambient's fast batch path does not support the primitive {reason!r} in this "
             "closed loop; using the standard path (same results, slower).",
             RuntimeWarning,
-            stacklevel=3,
+            stacklevel=4,
         )
 
 
-def closed_loop_field(system: AbstractSystem, controller: AbstractController) -> Callable:
-    """The closed-loop field ``(t, y) -> dy/dt`` on ``y = (x, z)`` of one trajectory, as
-    [``ambient.solve_closed_loop``][] integrates it."""
-    n = system.state_dim
+def scalarized_term(field: Callable, y0: jax.Array, t_dtype) -> tuple[Any, tuple, Callable]:
+    """The closed-loop ``field(t, y)`` of one trajectory (``y`` of shape ``(m,)``) as a diffrax
+    term on a tuple of ``m`` scalars (one ``(N,)`` row each under ``vmap``).
 
-    def field(t, y):
-        x, z = y[:n], y[n:]
-        u = controller(t, x, z)
-        return jnp.concatenate([system.vector_field(x, u), controller.state_rate(t, x, z)])
+    **Returns:** ``(term, y0 as a tuple, stack)``, where ``stack`` turns the saved tuple back
+    into an array of shape ``(T, m)``.
 
-    return field
-
-
-def solve_closed_loop_fast(
-    system: AbstractSystem,
-    controller: AbstractController,
-    x0: jax.Array,
-    ts: jax.Array,
-    solver: diffrax.AbstractSolver,
-    stepsize_controller: diffrax.AbstractStepSizeController,
-    dt0,
-    max_steps: int,
-    adjoint: diffrax.AbstractAdjoint | None = None,
-):
-    """[``ambient.solve_closed_loop``][] with the field scalarized (``scalarize``) and
-    the state a tuple of scalars; the same signature and results (``(xs, zs, us, ok)``)."""
-    xs, zs, us, code, _ = solve_closed_loop_fast_status(
-        system, controller, x0, ts, solver, stepsize_controller, dt0, max_steps, adjoint
-    )
-    ok = (code == SUCCESS) & jnp.all(jnp.isfinite(xs)) & jnp.all(jnp.isfinite(zs))
-    return xs, zs, us, ok
-
-
-def solve_closed_loop_fast_status(
-    system: AbstractSystem,
-    controller: AbstractController,
-    x0: jax.Array,
-    ts: jax.Array,
-    solver: diffrax.AbstractSolver,
-    stepsize_controller: diffrax.AbstractStepSizeController,
-    dt0,
-    max_steps: int,
-    adjoint: diffrax.AbstractAdjoint | None = None,
-):
-    """``solve_closed_loop_status`` with the field scalarized (``scalarize``) and the
-    state a tuple of scalars; the same signature and results (``(xs, zs, us, code,
-    n_steps)``). Written for one trajectory: ``jax.vmap`` it. Falls back to the plain path
-    (one warning per reason) when the field has an unsupported primitive.
+    **Raises:** ``Unsupported`` (before anything is solved) for a field the transform lacks a
+    rule for.
     """
-    n = x0.shape[0]
-    field = closed_loop_field(system, controller)
-    y0 = jnp.concatenate([x0, controller.init_state()])
-    t_example = jnp.zeros((), dtype=ts.dtype)
-    try:
-        g = scalarize(field, t_example, y0)
-    except Unsupported as e:
-        _warn_once(str(e))
-        return solve_closed_loop_status(
-            system, controller, x0, ts, solver, stepsize_controller, dt0, max_steps, adjoint
-        )
+    g = scalarize(field, jnp.zeros((), dtype=t_dtype), y0)
     m = y0.shape[0]
-    aval = jax.core.ShapedArray((), y0.dtype)
+    dtype = y0.dtype
 
     def vf(t, y, args):
         ys = _obj((m,))
         for i, e in enumerate(y):
             ys[i] = e
         (out,) = g(explode(t), ys)
-        return tuple(jnp.asarray(out[i], dtype=aval.dtype) for i in range(m))
+        return tuple(jnp.asarray(out[i], dtype=dtype) for i in range(m))
 
-    sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(vf),
-        solver,
-        t0=ts[0],
-        t1=ts[-1],
-        dt0=dt0,
-        y0=tuple(y0[i] for i in range(m)),
-        saveat=diffrax.SaveAt(ts=ts),
-        stepsize_controller=stepsize_controller,
-        max_steps=max_steps,
-        throw=False,
-        adjoint=diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint,
-    )
-    ys = jnp.stack(sol.ys, axis=1)  # (T, m)
-    xs, zs = ys[:, :n], ys[:, n:]
-    us = jax.vmap(controller)(ts, xs, zs)
-    return xs, zs, us, solver_code(sol.result), sol.stats["num_steps"]
+    def stack(ys):
+        return jnp.stack(ys, axis=1)
+
+    return diffrax.ODETerm(vf), tuple(y0[i] for i in range(m)), stack

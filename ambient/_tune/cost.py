@@ -27,7 +27,7 @@ from .._core.controller import AbstractController
 from .._core.system import AbstractSystem
 from .._errors import ShapeError
 from .._simulation.options import SolveOptions
-from .._simulation.simulate import solve_closed_loop
+from .._simulation.solve import Integrator, solve
 from .._simulation.solvers import RK4
 from .._validate import check_finite, shape_str
 
@@ -76,9 +76,9 @@ def trajectory_cost(
     **Returns:** a scalar.
     """
     adjoint = diffrax.RecursiveCheckpointAdjoint(checkpoints=checkpoints)
-    xs, _, us, ok = solve_closed_loop(
-        system, controller, x0, ts, solver, diffrax.ConstantStepSize(), dt0, max_steps, adjoint
-    )
+    integrator = Integrator(solver, diffrax.ConstantStepSize(), dt0, max_steps, adjoint)
+    sol = solve(system, controller, x0, ts, integrator)
+    xs, us, ok = sol.xs, sol.us, sol.ok
     x_refs, u_refs = jax.vmap(controller.reference)(ts)
     ell = jax.vmap(running_cost)(ts, xs, us, x_refs, u_refs)
     total = jnp.sum(0.5 * (ell[1:] + ell[:-1]) * jnp.diff(ts))
@@ -136,7 +136,8 @@ class MonteCarloCost(eqx.Module):
         chunk_size: int | None = None,
         checkpoints: int | None = 32,
     ):
-        opts = SolveOptions.create(ts, solver=RK4() if solver is None else solver, dt=dt)
+        opts = SolveOptions(solver=RK4() if solver is None else solver, dt=dt)
+        ts = opts.check_span(ts)
         x0s = np.asarray(x0s, dtype=np.float64)
         if x0s.ndim != 2 or x0s.shape[0] < 1:
             raise ShapeError(f"x0s must have shape (N, n), N >= 1, got {shape_str(x0s.shape)}.")
@@ -152,13 +153,13 @@ class MonteCarloCost(eqx.Module):
         x0s = np.concatenate([x0s, np.repeat(x0s[-1:], pad, axis=0)])
         self.x0s = jnp.asarray(x0s.reshape(n_chunks, size, -1))
         self.weights = jnp.asarray(w.reshape(n_chunks, size))
-        self.ts = opts.ts
+        self.ts = ts
         self.dt0 = jnp.asarray(opts.dt, dtype=jnp.float64)
         self.solver = opts.solver
-        span = float(opts.ts[-1] - opts.ts[0])
+        span = float(ts[-1] - ts[0])
         # Exactly the steps taken (plus slack for rounding): the adjoint keeps
         # log(max_steps) checkpoints, and the cost of the backward pass grows with max_steps.
-        self.max_steps = int(np.ceil(span / float(dt) * (1 + 1e-9))) + len(opts.ts) + 1
+        self.max_steps = int(np.ceil(span / float(dt) * (1 + 1e-9))) + len(ts) + 1
         cw = float(control_weight)
         if not (np.isfinite(cw) and cw >= 0):
             raise ValueError(f"control_weight must be a number >= 0, got {control_weight!r}.")

@@ -247,13 +247,13 @@ def _solve_options(o: Mapping[str, Any]):
 
     fixed = o["solver"] == "rk4"
     try:
-        return SolveOptions.create(
-            np.linspace(0.0, o["t1"], o["n_save"]),
+        opts = SolveOptions(
             solver=RK4() if fixed else diffrax.Tsit5(),
             dt=o["dt"] if fixed else None,
             rtol=o["rtol"],
             atol=o["atol"],
         )
+        return opts, opts.check_span(np.linspace(0.0, o["t1"], o["n_save"]))
     except ArgumentError as e:  # name the flag, not the Python argument
         raise ArgumentError(f"options: {e}") from None
 
@@ -262,7 +262,7 @@ def _run(o: Mapping[str, Any], progress: bool | None):
     from .._batch.states import SampledStates
     from .._batch.sweep import simulate_batch
 
-    opts = _solve_options(o)
+    opts, ts = _solve_options(o)
     if o["dask"]:
         try:
             import dask.distributed  # noqa: F401
@@ -278,11 +278,8 @@ def _run(o: Mapping[str, Any], progress: bool | None):
         system,
         controller,
         x0s,
-        opts.ts,
-        solver=opts.solver,
-        dt=opts.dt,
-        rtol=opts.rtol,
-        atol=opts.atol,
+        ts,
+        options=opts,
         threshold=o["threshold"],
         chunk_size=o["chunk_size"],
         directory=out,

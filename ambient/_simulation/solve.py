@@ -1,0 +1,129 @@
+"""The solve core: one closed-loop term and one ``diffrax.diffeqsolve`` for one trajectory.
+
+[``ambient.simulate``][], every chunk of [``ambient.simulate_batch``][] (standard or scalarized)
+and the differentiable cost ([``ambient.trajectory_cost``][]) all integrate through
+``solve``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any, NamedTuple
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from .._core.controller import AbstractController
+from .._core.system import AbstractSystem
+from . import scalarize as _scalarize
+from .status import SUCCESS, solver_code
+
+
+class Integrator(eqx.Module):
+    """How one closed loop is stepped: the diffrax part of a
+    [``SolveOptions``][ambient.SolveOptions] (``SolveOptions.integrator()``), as a pytree that
+    travels into ``jit`` (``dt0`` traced, so runs differing only in ``dt`` share a
+    compilation). ``adjoint`` is diffrax's (``None``: ``RecursiveCheckpointAdjoint()``,
+    ``log(max_steps)`` checkpoints)."""
+
+    solver: diffrax.AbstractSolver
+    stepsize_controller: diffrax.AbstractStepSizeController
+    dt0: float | jax.Array | None
+    max_steps: int = eqx.field(static=True)
+    adjoint: diffrax.AbstractAdjoint | None = None
+
+
+class Solution(NamedTuple):
+    """What ``solve`` returns for one trajectory: states ``xs`` ``(T, n)``, controller states
+    ``zs`` ``(T, p)``, inputs ``us`` ``(T, m)``, the solver's verdict ``code``
+    (``status.solver_code``) and the number of steps taken."""
+
+    xs: jax.Array
+    zs: jax.Array
+    us: jax.Array
+    code: jax.Array
+    n_steps: jax.Array
+
+    @property
+    def ok(self) -> jax.Array:
+        """``True`` when diffrax reported success and every saved value is finite."""
+        finite = jnp.all(jnp.isfinite(self.xs)) & jnp.all(jnp.isfinite(self.zs))
+        return (self.code == SUCCESS) & finite
+
+
+def closed_loop_field(system: AbstractSystem, controller: AbstractController) -> Callable:
+    """The closed-loop field ``(t, y) -> dy/dt`` on ``y = (x, z)`` of one trajectory:
+    ``dx/dt = system.vector_field(x, controller(t, x, z))``, ``dz/dt =
+    controller.state_rate(t, x, z)``."""
+    n = system.state_dim
+
+    def field(t, y):
+        x, z = y[:n], y[n:]
+        u = controller(t, x, z)
+        return jnp.concatenate([system.vector_field(x, u), controller.state_rate(t, x, z)])
+
+    return field
+
+
+def solve(
+    system: AbstractSystem,
+    controller: AbstractController,
+    x0: jax.Array,
+    ts: jax.Array,
+    integrator: Integrator,
+    *,
+    scalarized: bool = False,
+) -> Solution:
+    """Integrate the closed loop from one ``x0`` (shape ``(n,)``), saving at ``ts``; never
+    raises on a failed solve (after a failure diffrax fills the remaining rows with ``inf``).
+    ``jax.vmap`` it for a batch.
+
+    ``scalarized`` runs the field through the scalarizing transform (``scalarize.py``: every
+    small array held as scalars, the state a tuple of rows), the fast batch path; a field
+    with a primitive the transform lacks runs the standard path instead, with one warning per
+    reason.
+    """
+    if scalarized:
+        try:
+            return _integrate(system, controller, x0, ts, integrator, True)
+        except _scalarize.Unsupported as e:
+            _scalarize.warn_fallback(str(e))
+    return _integrate_jit(system, controller, x0, ts, integrator, False)
+
+
+def _integrate(system, controller, x0, ts, integrator: Integrator, scalarized: bool):
+    n = x0.shape[0]
+    field = closed_loop_field(system, controller)
+    y0 = jnp.concatenate([x0, controller.init_state()])
+    y_init: Any
+    if scalarized:  # raises Unsupported before anything is solved
+        term, y_init, stack = _scalarize.scalarized_term(field, y0, ts.dtype)
+    else:
+        term, y_init, stack = diffrax.ODETerm(lambda t, y, args: field(t, y)), y0, _same
+    adjoint = integrator.adjoint
+    sol = diffrax.diffeqsolve(
+        term,
+        integrator.solver,
+        t0=ts[0],
+        t1=ts[-1],
+        dt0=integrator.dt0,
+        y0=y_init,
+        saveat=diffrax.SaveAt(ts=ts),
+        stepsize_controller=integrator.stepsize_controller,
+        max_steps=integrator.max_steps,
+        throw=False,
+        adjoint=diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint,
+    )
+    ys = stack(sol.ys)  # (T, n + p)
+    xs, zs = ys[:, :n], ys[:, n:]
+    us = jax.vmap(controller)(ts, xs, zs)
+    return Solution(xs, zs, us, solver_code(sol.result), sol.stats["num_steps"])
+
+
+def _same(ys):
+    return ys
+
+
+_integrate_jit = eqx.filter_jit(_integrate)
