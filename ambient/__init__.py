@@ -11,6 +11,7 @@ lives in its own namespace ([``ambient.rigid_body``][], [``ambient.spherical_pen
 """
 
 from . import _config  # noqa: F401  (enables float64 before anything else runs)
+from . import estimation as estimation  # noqa: E402
 from . import quadrotor as quadrotor  # noqa: E402
 from . import rigid_body as rigid_body  # noqa: E402
 from . import spherical_pendulum as spherical_pendulum  # noqa: E402
@@ -23,6 +24,11 @@ from ._batch.result import BatchResult as BatchResult
 from ._batch.states import SampledStates as SampledStates
 from ._batch.sweep import load_batch as load_batch
 from ._batch.sweep import simulate_batch as simulate_batch
+
+# JAX's persistent compilation cache
+from ._cache import compilation_cache_dir as compilation_cache_dir
+from ._cache import default_cache_dir as default_cache_dir
+from ._cache import enable_compilation_cache as enable_compilation_cache
 
 # the contract and the modified system
 from ._core.constrained import ConstrainedSystem as ConstrainedSystem
@@ -55,6 +61,7 @@ from ._errors import AmbientError as AmbientError
 from ._errors import AmbientWarning as AmbientWarning
 from ._errors import ArgumentError as ArgumentError
 from ._errors import ArgumentTypeError as ArgumentTypeError
+from ._errors import CovarianceError as CovarianceError
 from ._errors import GainConditionError as GainConditionError
 from ._errors import NonFiniteError as NonFiniteError
 from ._errors import NotEquilibriumError as NotEquilibriumError
@@ -62,6 +69,7 @@ from ._errors import NotOnManifoldError as NotOnManifoldError
 from ._errors import NotRegularError as NotRegularError
 from ._errors import NotStabilizableError as NotStabilizableError
 from ._errors import ReferenceTrajectoryError as ReferenceTrajectoryError
+from ._errors import SampleRateError as SampleRateError
 from ._errors import ShapeError as ShapeError
 from ._errors import SimulationError as SimulationError
 from ._errors import SweepFileError as SweepFileError
@@ -85,7 +93,6 @@ from ._tune.tune import LQRWeights as LQRWeights
 from ._tune.tune import Parametrization as Parametrization
 from ._tune.tune import TuneResult as TuneResult
 from ._tune.tune import tune as tune
-from .cli.sweep import run_sweep as run_sweep
 
 # interop, manifolds and models
 from .interop.python_control import from_statespace as from_statespace

@@ -29,8 +29,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..._errors import GainConditionError
-from ..._tune.tune import (
+from .._errors import GainConditionError
+from .._tune.tune import (
     Parametrization,
     open_interval,
     open_interval_inverse,
