@@ -83,6 +83,7 @@ from ._simulation.simulate import simulate as simulate
 from ._simulation.simulate import solve_closed_loop as solve_closed_loop
 from ._simulation.solvers import RK4 as RK4
 from ._simulation.stability import stable_step_limit as stable_step_limit
+from ._simulation.status import Status as Status
 from ._simulation.trajectory import Trajectory as Trajectory
 
 # the differentiable Monte-Carlo cost and gain tuning

@@ -107,7 +107,7 @@ def plot_final_error(result, *, ax=None):
     top = max(float(np.max(err[finite])) if finite.any() else 1.0, result.threshold) * 10
     for mask, label, style in (
         (result.converged, "converged", dict(marker=".", color="tab:green")),
-        (result.not_converged, "not converged", dict(marker=".", color="tab:orange")),
+        (result.not_converged, "not_converged", dict(marker=".", color="tab:orange")),
     ):
         if mask.any():
             ax.semilogy(

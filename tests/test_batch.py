@@ -88,16 +88,16 @@ def test_batched_results_equal_single_runs(setup):
 
 def test_planted_divergence_is_flagged_and_others_finish(setup):
     _, _, _, result, singles = setup
-    assert result.status[PLANTED] == ambient.BatchResult.status_names.index("non_finite")
+    assert result.status[PLANTED] == "non_finite" == ambient.Status.NON_FINITE
     assert result.non_finite.sum() == 1 and result.failed.sum() == 1
     assert singles[PLANTED].status == "non_finite"
     assert not np.all(np.isfinite(result.x_final[PLANTED]))
     # Its divergence time is the first non-finite save time of the single run.
     assert np.isfinite(singles[PLANTED].t_failure)
-    assert result.t_diverged[PLANTED] == singles[PLANTED].t_failure
+    assert result.t_failure[PLANTED] == singles[PLANTED].t_failure
     others = np.arange(16) != PLANTED
     assert np.all(np.isfinite(result.x_final[others]))
-    assert np.all(np.isnan(result.t_diverged[others]))
+    assert np.all(np.isnan(result.t_failure[others]))
 
 
 def test_status_and_convergence_time_match_the_definition(setup):
@@ -111,10 +111,10 @@ def test_status_and_convergence_time_match_the_definition(setup):
             # The last save time where the error is above threshold, plus one step.
             above = np.flatnonzero(err > THRESHOLD)
             k = 0 if above.size == 0 else above[-1] + 1
-            assert result.status[i] == 0
+            assert result.status[i] == "converged"
             assert result.t_converged[i] == TS[k]
         else:
-            assert result.status[i] == 1
+            assert result.status[i] == "not_converged"
             assert np.isnan(result.t_converged[i])
     # The sample must exercise both outcomes for this test to mean anything.
     assert result.converged.sum() >= 2 and result.not_converged.sum() >= 2
@@ -166,7 +166,7 @@ def test_solver_failure_is_flagged_as_max_steps():
         system, controller, x0s, TS, max_steps=4, chunk_size=2, solver=None, progress=False
     )
     assert np.all(result.max_steps) and np.all(result.failed)
-    assert np.all(result.t_diverged > TS[0]) and np.all(result.t_diverged <= TS[-1])
+    assert np.all(result.t_failure > TS[0]) and np.all(result.t_failure <= TS[-1])
     assert result.report().n_max_steps == 2
     # A fixed step needs ceil(3 / 0.01) = 300 steps: refused before the run.
     with pytest.raises(ambient.ArgumentError, match=r"takes 300 steps, more than max_steps = 4"):
@@ -207,7 +207,7 @@ def test_bad_inputs_get_clear_errors():
 def _synthetic_result():
     rng = np.random.default_rng(0)
     n = 40
-    status = np.array([0] * 30 + [1] * 7 + [2] * 3, dtype=np.int8)
+    status = np.array(["converged"] * 30 + ["not_converged"] * 7 + ["diverged"] * 3)
     final_error = rng.uniform(0, 0.1, n)
     final_error[30:37] = rng.uniform(0.2, 0.9, 7)
     final_error[31] = 5.0  # the worst that did not diverge
@@ -222,7 +222,7 @@ def _synthetic_result():
         x_final=np.zeros((n, 12)),
         status=status,
         t_converged=t_conv,
-        t_diverged=np.where(status == 2, 1.0, np.nan),
+        t_failure=np.where(status == "diverged", 1.0, np.nan),
         final_error=final_error,
         initial_distance=np.zeros(n),
         initial_distances={"R": rng.uniform(0, np.pi, n), "Omega": np.zeros(n)},
@@ -282,7 +282,7 @@ def test_report_plot_shows_every_trajectory():
     fig = report.plot(bins=10)
     scatter, hist = fig.axes
     points = {line.get_label(): len(line.get_xdata()) for line in scatter.get_lines()}
-    assert points["converged"] == 30 and points["not converged"] == 7
+    assert points["converged"] == 30 and points["not_converged"] == 7
     assert points["diverged"] == 3
     assert sum(p.get_height() for p in hist.patches) == 30
     ci = stats.binomtest(30, 40).proportion_ci(method="exact")
@@ -318,7 +318,7 @@ def test_any_system_batches_and_matches_a_closed_form():
     err = 2 * np.abs(np.sin(theta / 2))
     converged = err[:, -1] <= 0.05
     assert converged.sum() == 6  # theta0 = +-3 is too close to pi to make it by t = 3
-    np.testing.assert_array_equal(result.status, np.where(converged, 0, 1))
+    np.testing.assert_array_equal(result.status, np.where(converged, "converged", "not_converged"))
     for i in np.flatnonzero(converged):
         assert result.t_converged[i] == TS[np.argmax(err[i] <= 0.05)]
     # A flat layout has no primary component; the initial distance is the ambient one.

@@ -194,7 +194,7 @@ def test_fast_batch_flags_diverged_rows_and_agrees_with_numpy_rk4():
     # Overflow to inf is the non_finite status (the reliability statuses survive this path).
     assert ours.non_finite.tolist() == [False, False, True, False, True]
     assert ours.failed.tolist() == [False, False, True, False, True]
-    assert np.isnan(ours.t_diverged).tolist() == [True, True, False, True, False]
+    assert np.isnan(ours.t_failure).tolist() == [True, True, False, True, False]
 
     def field(x):  # (linear:control:rigid)
         R, W = x[:9].reshape(3, 3), x[9:]

@@ -154,7 +154,7 @@ def test_a_run_that_leaves_the_manifold_is_flagged():
     )  # converge_on: one metric by name (it used to be split into characters)
     assert result.converge_on == ("err_R",)
     np.testing.assert_array_equal(result.final_error, result.final_metrics["err_R"])
-    assert list(result.status) == [5, 0]  # left_manifold; converged (err_R <= 1e-3) at k_e = 1
+    assert list(result.status) == ["left_manifold", "converged"]  # (err_R <= 1e-3) at k_e = 1
     report = result.report()
     assert (report.n_left_manifold, report.n_converged) == (1, 1)
     assert "left_manifold 1" in report.summary()

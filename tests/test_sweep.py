@@ -283,3 +283,50 @@ def test_everything_but_the_dask_path_works_without_dask(monkeypatch, reference)
     _assert_same(_run(), reference)
     with pytest.raises(ImportError, match=r"client=\.\.\. needs dask.distributed"):
         _run(client="tcp://127.0.0.1:1")
+
+
+def _as_format_2(out: Path, status_codes=None):
+    """Rewrite a finished sweep as ambient-sweep/2 wrote it: integer status codes, the failure
+    time under ``t_diverged``, the manifest's checksums recomputed (an independent transcription
+    of that format: codes 0 converged, 1 not converged, 2 diverged, 3 non_finite, 4 max_steps,
+    5 left_manifold)."""
+    import hashlib
+    import io
+
+    v2 = ["converged", "not_converged", "diverged", "non_finite", "max_steps", "left_manifold"]
+    manifest = json.loads((out / "manifest.json").read_text())
+    for name in manifest["chunks"]:
+        with np.load(out / name) as npz:
+            arrays = {k: npz[k] for k in npz.files}
+        codes = np.array([v2.index(s) for s in arrays["status"]], dtype=np.int8)
+        arrays["status"] = codes if status_codes is None else status_codes(codes)
+        arrays["t_diverged"] = arrays.pop("t_failure")
+        buf = io.BytesIO()
+        np.savez(buf, **arrays)
+        (out / name).write_bytes(buf.getvalue())
+        manifest["chunks"][name]["sha256"] = hashlib.sha256(buf.getvalue()).hexdigest()
+    manifest["format"] = "ambient-sweep/2"
+    (out / "manifest.json").write_text(json.dumps(manifest))
+
+
+def test_statuses_are_names_everywhere_and_old_chunk_files_still_load(tmp_path, reference):
+    out = tmp_path / "sweep"
+    _run(directory=out)
+    with np.load(out / "chunk_000000.npz") as npz:  # the chunk file holds the names too
+        assert set(npz["status"]) <= {s.value for s in ambient.Status}
+    assert set(reference.status) <= {"converged", "not_converged"}
+    assert "converged" in str(reference.status)  # what a user printing it sees
+    _as_format_2(out)
+    old = ambient.load_batch(out)
+    _assert_same(old, reference)
+    np.testing.assert_array_equal(old.t_failure, reference.t_failure)
+    # A resume over the old directory takes its chunks as they are.
+    computed = []
+    _assert_same(_run(directory=out, on_chunk=lambda i, n: computed.append(i)), reference)
+    assert computed == []
+    # Statuses that are neither names nor format 2's codes are refused, naming the formats.
+    bad = tmp_path / "bad"
+    _run(directory=bad)
+    _as_format_2(bad, status_codes=lambda c: c + 40)
+    with pytest.raises(ambient.SweepFileError, match="ambient-sweep/2"):
+        ambient.load_batch(bad)

@@ -22,8 +22,7 @@ from .._core.system import AbstractSystem
 from .._errors import ArgumentError
 from .._simulation.scalarize import FAST_COMPILER_OPTIONS
 from .._simulation.solve import Integrator, solve
-from .._simulation.status import SUCCESS, classify
-from .result import CONVERGED, NOT_CONVERGED
+from .._simulation.status import CONVERGED, NOT_CONVERGED, SUCCESS, batch_names, classify
 
 
 class BatchSpec(eqx.Module):
@@ -137,7 +136,7 @@ def _summarize(spec: BatchSpec, system, controller, x0):
         "x_final": xs[-1],
         "status": status.astype(jnp.int8),
         "t_converged": t_converged,
-        "t_diverged": t_failed,
+        "t_failure": t_failed,
         "max_drift": max_drift,
         "initial_distance": system.distance(x0, x_refs[0]),
         "final_error": err[-1],
@@ -183,4 +182,6 @@ def solve_chunk(spec: BatchSpec, x0s) -> dict[str, np.ndarray]:
         out = _solve_chunk_fast_jit(static, dynamic, x0s)
     else:
         out = _solve_chunk_jit(spec, x0s)
-    return {k: np.asarray(v) for k, v in out.items()}
+    out = {k: np.asarray(v) for k, v in out.items()}
+    out["status"] = batch_names(out["status"])  # names as they leave the computation
+    return out

@@ -5,12 +5,51 @@ interval, the worst final error and the slowest convergence. Plots live in [``am
 from __future__ import annotations
 
 import dataclasses
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import numpy as np
 
-if TYPE_CHECKING:
-    from .result import BatchResult
+
+class Summaries(Protocol):
+    """What a report reads of a sweep ([``BatchResult``][ambient.BatchResult] has it), so the
+    report does not import the result and the two modules form no circle. The masks are
+    boolean arrays of shape ``(N,)``, one per status."""
+
+    def __len__(self) -> int: ...
+
+    @property
+    def threshold(self) -> float: ...
+
+    @property
+    def max_drift(self) -> np.ndarray | None: ...
+
+    @property
+    def final_error(self) -> np.ndarray: ...
+
+    @property
+    def t_converged(self) -> np.ndarray: ...
+
+    @property
+    def converged(self) -> np.ndarray: ...
+
+    @property
+    def not_converged(self) -> np.ndarray: ...
+
+    @property
+    def diverged(self) -> np.ndarray: ...
+
+    @property
+    def non_finite(self) -> np.ndarray: ...
+
+    @property
+    def max_steps(self) -> np.ndarray: ...
+
+    @property
+    def left_manifold(self) -> np.ndarray: ...
+
+    @property
+    def failed(self) -> np.ndarray: ...
+
 
 _METHODS = ("wilson", "clopper-pearson")
 
@@ -79,7 +118,7 @@ class VerificationReport:
     slowest_index: int
     threshold: float
     max_drift: float
-    result: BatchResult = dataclasses.field(repr=False, compare=False)
+    result: Summaries = dataclasses.field(repr=False, compare=False)
 
     def to_dict(self) -> dict:
         """The numbers of the report, JSON-serializable (``nan`` becomes ``None``)."""
@@ -107,7 +146,7 @@ class VerificationReport:
             )
         )
         lines = [
-            f"trajectories:  {self.n}  (converged {self.n_converged}, not converged "
+            f"trajectories:  {self.n}  (converged {self.n_converged}, not_converged "
             f"{self.n_not_converged}, {failures})",
             f"converged:     {self.fraction_converged:.4f}  ({level} {self.method} interval "
             f"[{lo:.4f}, {hi:.4f}]; error <= {self.threshold:g})",
@@ -137,7 +176,7 @@ class VerificationReport:
 
 
 def verification_report(
-    result: BatchResult, *, confidence: float = 0.95, method: str = "wilson"
+    result: Summaries, *, confidence: float = 0.95, method: str = "wilson"
 ) -> VerificationReport:
     """Summarize a sweep: the converged fraction with a ``confidence`` interval (``method``
     ``"wilson"`` or ``"clopper-pearson"``), the worst final error and the slowest

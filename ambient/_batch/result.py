@@ -8,21 +8,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .._simulation.status import DIVERGED, LEFT_MANIFOLD, MAX_STEPS, NON_FINITE
-
-CONVERGED = 0
-NOT_CONVERGED = 1
-#: Status names by code: success splits into converged / not converged; the failures are
-#: those of [`Trajectory`][ambient.Trajectory] (``ambient._simulation.status``).
-STATUS_NAMES = (
-    "converged",
-    "not converged",
-    "diverged",
-    "non_finite",
-    "max_steps",
-    "left_manifold",
-)
-FAILED = (DIVERGED, NON_FINITE, MAX_STEPS, LEFT_MANIFOLD)
+from .._simulation.status import FAILURES, Status
+from .report import VerificationReport, verification_report
 
 
 @dataclasses.dataclass(frozen=True)
@@ -34,15 +21,15 @@ class BatchResult:
     - ``ts``: the save times, shape ``(T,)``; convergence is judged on this grid.
     - ``x0``, ``x_final``: initial and final states, shape ``(N, n)`` (non-finite rows where
       a trajectory diverged).
-    - ``status``: shape ``(N,)``, codes ``0`` converged, ``1`` not converged, and the failures
-      ``2`` diverged (the solver stopped for another reason), ``3`` non_finite (NaN or infinity),
-      ``4`` max_steps (step limit reached before ``ts[-1]``), ``5`` left_manifold (finite, but the
-      manifold error rose more than ``drift_tol`` above its start); names in
-      [``status_names``][ambient.BatchResult.status_names], masks
+    - ``status``: shape ``(N,)``, the [``Status``][ambient.Status] names (a string array):
+      ``"converged"``, ``"not_converged"``, and the failures ``"diverged"`` (the solver stopped
+      for another reason), ``"non_finite"`` (NaN or infinity), ``"max_steps"`` (step limit
+      reached before ``ts[-1]``), ``"left_manifold"`` (finite, but the manifold error rose more
+      than ``drift_tol`` above its start); masks
       [``converged``][ambient.BatchResult.converged], [``failed``][ambient.BatchResult.failed], ...
     - ``t_converged``: the first save time from which the error stays at or below
       ``threshold`` up to the end (``nan`` unless converged).
-    - ``t_diverged``: the first save time at which a failed trajectory failed (not reached,
+    - ``t_failure``: the first save time at which a failed trajectory failed (not reached,
       not finite, or beyond the drift bound; ``nan`` if it did not fail).
     - ``final_error``: the error (max of the ``converge_on`` metrics) at the final time.
     - ``initial_metrics``, ``final_metrics``: each metric of ``system.metrics`` at the first
@@ -67,7 +54,7 @@ class BatchResult:
     x_final: np.ndarray
     status: np.ndarray
     t_converged: np.ndarray
-    t_diverged: np.ndarray
+    t_failure: np.ndarray
     final_error: np.ndarray
     initial_distance: np.ndarray
     initial_distances: dict[str, np.ndarray]
@@ -79,8 +66,6 @@ class BatchResult:
     primary: tuple[str, str] | None = None  # (component name, unit)
     max_drift: np.ndarray | None = None
     peak_input_metrics: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
-
-    status_names = STATUS_NAMES
 
     @classmethod
     def from_chunks(
@@ -104,7 +89,7 @@ class BatchResult:
             x_final=cat["x_final"],
             status=cat["status"],
             t_converged=cat["t_converged"],
-            t_diverged=cat["t_diverged"],
+            t_failure=cat["t_failure"],
             final_error=cat["final_error"],
             initial_distance=cat["initial_distance"],
             initial_distances=prefixed("initial_distance_"),
@@ -124,36 +109,34 @@ class BatchResult:
     @property
     def converged(self) -> np.ndarray:
         """Boolean mask, shape ``(N,)``."""
-        return self.status == CONVERGED
+        return self.status == Status.CONVERGED.value
 
     @property
     def not_converged(self) -> np.ndarray:
-        return self.status == NOT_CONVERGED
+        return self.status == Status.NOT_CONVERGED.value
 
     @property
     def diverged(self) -> np.ndarray:
         """The solver stopped early for a reason other than the step limit."""
-        return self.status == DIVERGED
+        return self.status == Status.DIVERGED.value
 
     @property
     def non_finite(self) -> np.ndarray:
-        return self.status == NON_FINITE
+        return self.status == Status.NON_FINITE.value
 
     @property
     def max_steps(self) -> np.ndarray:
-        return self.status == MAX_STEPS
+        return self.status == Status.MAX_STEPS.value
 
     @property
     def left_manifold(self) -> np.ndarray:
-        return self.status == LEFT_MANIFOLD
+        return self.status == Status.LEFT_MANIFOLD.value
 
     @property
     def failed(self) -> np.ndarray:
         """Any failure (diverged, non_finite, max_steps or left_manifold)."""
-        return np.isin(self.status, FAILED)
+        return np.isin(self.status, [s.value for s in FAILURES])
 
-    def report(self, confidence: float = 0.95, method: str = "wilson"):
+    def report(self, confidence: float = 0.95, method: str = "wilson") -> VerificationReport:
         """The [``VerificationReport``][ambient.VerificationReport] of this sweep."""
-        from .report import verification_report
-
         return verification_report(self, confidence=confidence, method=method)

@@ -35,7 +35,10 @@ except ImportError:  # pragma: no cover - not on POSIX
 
 MANIFEST = "manifest.json"
 LOCK = ".lock"
-FORMAT = "ambient-sweep/2"
+FORMAT = "ambient-sweep/3"
+#: Older formats this version reads: their chunk files are upgraded as they load
+#: (``upgrade_chunk``). Version 2 stored statuses as codes and ``t_diverged``.
+READS = (FORMAT, "ambient-sweep/2")
 #: What the resume fingerprint of a system or controller covers, recorded in the manifest.
 FINGERPRINT_SCOPE = (
     "array values, numbers, strings and structure of the system and controller (static "
@@ -229,10 +232,10 @@ def read_manifest(path: Path) -> dict:
         raise SweepFileError(
             f"{path} holds a JSON {type(data).__name__}, not a sweep manifest (an object). {fix}"
         )
-    if data.get("format") != FORMAT:
+    if data.get("format") not in READS:
         raise SweepFileError(
             f"{path} has format {data.get('format')!r}, but this version of ambient reads "
-            f"{FORMAT!r}. {fix}"
+            f"{' and '.join(repr(f) for f in READS)}. {fix}"
         )
     params, chunks = data.get("params"), data.get("chunks", {})
     if not isinstance(params, dict) or not isinstance(chunks, dict):
@@ -251,7 +254,36 @@ def read_manifest(path: Path) -> dict:
 
 
 #: Every chunk file holds at least these arrays, each with one row per trajectory.
-CHUNK_KEYS = ("x0", "x_final", "status", "t_converged", "t_diverged", "final_error", "max_drift")
+CHUNK_KEYS = ("x0", "x_final", "status", "t_converged", "t_failure", "final_error", "max_drift")
+#: Format 2's batch status codes, by code.
+_V2_STATUS = ("converged", "not_converged", "diverged", "non_finite", "max_steps", "left_manifold")
+
+
+def upgrade_chunk(path: Path, arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """A chunk of format ``ambient-sweep/2`` (integer status codes, ``t_diverged``) in this
+    format (status names, ``t_failure``); a chunk of this format unchanged.
+
+    **Raises:** [``SweepFileError``][ambient.SweepFileError] naming the file and the format
+    when its statuses are neither names nor format 2's codes.
+    """
+    status = arrays.get("status")
+    if status is None or status.dtype.kind == "U":
+        return arrays
+    codes = np.asarray(status)
+    if (
+        codes.dtype.kind not in "iu"
+        or codes.size
+        and not (codes.min() >= 0 and codes.max() < len(_V2_STATUS))
+    ):
+        raise SweepFileError(
+            f"{path} holds status values of dtype {codes.dtype} that are neither names "
+            f"(format {FORMAT!r}) nor the codes 0-5 of format 'ambient-sweep/2'"
+        )
+    out = dict(arrays)
+    out["status"] = np.array(_V2_STATUS)[codes.astype(np.intp)]
+    if "t_diverged" in out:
+        out["t_failure"] = out.pop("t_diverged")
+    return out
 
 
 def verify_chunk(path: Path, entry: dict | None, rows: tuple[int, int]) -> dict[str, np.ndarray]:
@@ -283,6 +315,7 @@ def verify_chunk(path: Path, entry: dict | None, rows: tuple[int, int]) -> dict[
             arrays = {k: npz[k] for k in npz.files}
     except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile) as e:
         raise SweepFileError(f"{path} is not a readable .npz file ({e})") from None
+    arrays = upgrade_chunk(path, arrays)
     missing = [k for k in CHUNK_KEYS if k not in arrays]
     short = [k for k, v in arrays.items() if v.ndim == 0 or v.shape[0] != hi - lo]
     if missing or short:

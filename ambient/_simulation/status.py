@@ -1,11 +1,11 @@
-"""How a run ended, as one code per trajectory, computed inside ``jit``/``vmap``.
+"""How a run ended: one vocabulary of named statuses, [``Status``][ambient.Status], shared by
+[``Trajectory``][ambient.Trajectory], [``BatchResult``][ambient.BatchResult], sweep chunk files
+and reports. Inside ``jit``/``vmap`` a status is a small integer code; it becomes a name as it
+leaves the compiled computation (``names``).
 
-The codes are shared by [``Trajectory``][ambient.Trajectory] (``status`` names) and
-[``BatchResult``][ambient.BatchResult] (``status`` codes, where success splits into converged and
-not converged):
-
+- ``success`` (a single run), or in a batch ``converged`` / ``not_converged``.
 - ``diverged``: the solver stopped early for a reason other than the step limit.
-- ``non_finite``: the state became NaN or infinite.
+- ``non_finite``: the state (or the controller's output) became NaN or infinite.
 - ``max_steps``: the solver took ``max_steps`` steps before reaching ``ts[-1]``.
 - ``left_manifold``: the state stayed finite, but its manifold error rose more than
   ``drift_tol`` above its initial value.
@@ -13,22 +13,53 @@ not converged):
 
 from __future__ import annotations
 
+import enum
+
 import diffrax
 import jax
 import jax.numpy as jnp
+import numpy as np
 
-SUCCESS = 0  # in a batch: CONVERGED = 0 and NOT_CONVERGED = 1
+
+class Status(enum.StrEnum):
+    """The named statuses of a run (``str`` values: ``traj.status == "success"`` holds, and a
+    batch's ``status`` is an array of these names)."""
+
+    SUCCESS = "success"
+    CONVERGED = "converged"
+    NOT_CONVERGED = "not_converged"
+    DIVERGED = "diverged"
+    NON_FINITE = "non_finite"
+    MAX_STEPS = "max_steps"
+    LEFT_MANIFOLD = "left_manifold"
+
+
+# The codes inside jit. SUCCESS = 0 splits into CONVERGED = 0 and NOT_CONVERGED = 1 in a batch.
+SUCCESS = 0
+CONVERGED = 0
+NOT_CONVERGED = 1
 DIVERGED = 2
 NON_FINITE = 3
 MAX_STEPS = 4
 LEFT_MANIFOLD = 5
-FAILURE_NAMES = {
-    DIVERGED: "diverged",
-    NON_FINITE: "non_finite",
-    MAX_STEPS: "max_steps",
-    LEFT_MANIFOLD: "left_manifold",
-}
-FAILURE_CODES = {name: code for code, name in FAILURE_NAMES.items()}
+FAILURES = (Status.DIVERGED, Status.NON_FINITE, Status.MAX_STEPS, Status.LEFT_MANIFOLD)
+_FAILURE_CODES = (DIVERGED, NON_FINITE, MAX_STEPS, LEFT_MANIFOLD)
+#: Names by code, for a single run and for a batch.
+RUN_NAMES = {SUCCESS: Status.SUCCESS, **dict(zip(_FAILURE_CODES, FAILURES, strict=True))}
+BATCH_NAMES = (Status.CONVERGED, Status.NOT_CONVERGED, *FAILURES)
+#: The longest name, so an array of names has one fixed-width dtype.
+NAME_DTYPE = f"<U{max(len(s.value) for s in Status)}"
+
+
+def run_status(code: int) -> Status:
+    """The name of a single run's code."""
+    return RUN_NAMES[int(code)]
+
+
+def batch_names(codes) -> np.ndarray:
+    """An array of batch codes as an array of names (dtype ``NAME_DTYPE``)."""
+    table = np.array([s.value for s in BATCH_NAMES], dtype=NAME_DTYPE)
+    return table[np.asarray(codes, dtype=np.intp)]
 
 
 def solver_code(result) -> jax.Array:

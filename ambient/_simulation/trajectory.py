@@ -12,7 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._core.layout import StateLayout
-from .status import FAILURE_CODES, FAILURE_NAMES, SUCCESS, classify
+from .status import Status, classify, run_status
 
 
 @eqx.filter_jit
@@ -36,7 +36,8 @@ class Trajectory:
     - ``metrics``: named errors against the reference, each shape ``(T,)``; for the rigid body
       ``err_R``, ``err_Omega`` and ``drift`` (see
       [``RigidBody.metrics``][ambient.rigid_body.AbstractRigidBody.metrics]).
-    - ``status``: ``"success"``, or how the run failed: ``"max_steps"`` (the solver's step
+    - ``status``: a [``Status``][ambient.Status] (a ``str``): ``"success"``, or how the run
+      failed: ``"max_steps"`` (the solver's step
       limit was reached before ``ts[-1]``), ``"non_finite"`` (the state became NaN or
       infinite), ``"left_manifold"`` (finite, but the manifold error rose more than
       ``drift_tol`` above its initial value) or ``"diverged"`` (the solver stopped for
@@ -57,7 +58,7 @@ class Trajectory:
     zs: np.ndarray
     x_refs: np.ndarray
     metrics: dict[str, np.ndarray]
-    status: str
+    status: Status
     t_failure: float
     layout: StateLayout
     manifold_errors: np.ndarray | None = None
@@ -75,17 +76,14 @@ class Trajectory:
         xs,
         zs,
         us,
-        code: int | bool,
+        code: int,
         *,
         n_steps: int | None = None,
         options=None,
     ) -> Trajectory:
         """Wrap a solve's arrays. ``code`` is the solver's verdict
-        (``ambient._simulation.status.solver_code``; ``True``/``False`` mean success and an
-        unspecified failure); ``options`` the [``SolveOptions``][ambient.SolveOptions] of the
-        run."""
-        if isinstance(code, bool):
-            code = SUCCESS if code else FAILURE_CODES["diverged"]
+        (``ambient._simulation.status.solver_code``); ``options`` the
+        [``SolveOptions``][ambient.SolveOptions] of the run."""
         drift_tol = None if options is None else options.drift_tol
         bound = jnp.asarray(np.inf if drift_tol is None else drift_tol, dtype=jnp.float64)
         x_refs, batched, drift, status, t_failure, max_drift = _references_and_metrics(
@@ -95,7 +93,6 @@ class Trajectory:
         order = list(system.metrics(xs[0], x_refs[0]))
         metrics = {k: batched[k] for k in order}
         ts, xs = np.asarray(ts), np.asarray(xs)
-        status = int(status)
         return cls(
             ts=ts,
             xs=xs,
@@ -103,7 +100,7 @@ class Trajectory:
             zs=np.asarray(zs),
             x_refs=np.asarray(x_refs),
             metrics={k: np.asarray(v) for k, v in metrics.items()},
-            status="success" if status == SUCCESS else FAILURE_NAMES[status],
+            status=run_status(status),
             t_failure=float(t_failure),
             layout=system.layout,
             manifold_errors=np.asarray(drift),
