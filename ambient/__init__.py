@@ -36,6 +36,9 @@ from ._core.controller import AbstractController as AbstractController
 from ._core.controller import AbstractStaticController as AbstractStaticController
 from ._core.layout import Component as Component
 from ._core.layout import StateLayout as StateLayout
+from ._core.manifold import AbstractManifold as AbstractManifold
+from ._core.manifold import LevelSet as LevelSet
+from ._core.manifold import Unconstrained as Unconstrained
 from ._core.system import AbstractSystem as AbstractSystem
 
 # linearization and design
@@ -101,5 +104,6 @@ from .manifolds import so3 as so3
 from .manifolds import sphere as sphere
 from .manifolds.sampling import sample_ball as sample_ball
 from .manifolds.sampling import sample_rotations as sample_rotations
+from .manifolds.so3_constraint import SO3Constraint as SO3Constraint
 
 __version__ = "0.1.0"

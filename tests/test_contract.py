@@ -33,8 +33,13 @@ def _quat_angle(q1, q2):
     return 2.0 * jnp.arccos(jnp.clip(c, 0.0, 1.0 - 1e-16))
 
 
+def _unit_norm(x):
+    return jnp.array([x[:4] @ x[:4] - 1.0])
+
+
 class QuaternionAttitude(ambient.AbstractSystem):
-    """Written against the contract only: dynamics, constraint, weight and layout."""
+    """Written against the contract only: dynamics, a composed manifold (its constraint and
+    weight), layout and the standard metrics."""
 
     k: jax.Array
     state_dim: int = eqx.field(static=True)
@@ -57,11 +62,15 @@ class QuaternionAttitude(ambient.AbstractSystem):
         dq = 0.5 * _quat_mul(q, jnp.concatenate([jnp.zeros(1), w]))
         return jnp.concatenate([dq, u])
 
-    def constraint(self, x):
-        return jnp.array([x[:4] @ x[:4] - 1.0])
+    @property
+    def manifold(self):
+        return ambient.LevelSet(_unit_norm, self.k * jnp.eye(1), 1)
 
-    def constraint_weight(self):
-        return self.k * jnp.eye(1)
+    def metrics(self, x, x_ref):
+        return self.standard_metrics(x, x_ref)
+
+    def input_metrics(self, x, u):
+        return {}
 
 
 def state(q, w=(0.0, 0.0, 0.0)):

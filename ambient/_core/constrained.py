@@ -24,6 +24,7 @@ from .._validate import (
     shape_str,
 )
 from .layout import StateLayout
+from .manifold import LevelSet
 from .system import AbstractSystem
 
 
@@ -163,11 +164,17 @@ class ConstrainedSystem(AbstractSystem):
     def dynamics(self, x, u) -> jax.Array:
         return self.user_dynamics(self._x(x), self._u(u))
 
-    def constraint(self, x) -> jax.Array:
-        return self.user_constraint(self._x(x))
+    @property
+    def manifold(self) -> LevelSet:
+        """``f^-1(0)`` of the user's ``f`` with weight ``S``
+        ([``LevelSet``][ambient.LevelSet])."""
+        return LevelSet(self.user_constraint, self.S, self.state_dim - self.manifold_dim)
 
-    def constraint_weight(self) -> jax.Array:
-        return self.S
+    def metrics(self, x, x_ref) -> dict[str, jax.Array]:
+        """[``standard_metrics``][ambient.AbstractSystem.standard_metrics]: ``err`` and
+        ``drift``."""
+        return self.standard_metrics(x, x_ref)
 
-    def codimension(self) -> int:
-        return self.state_dim - self.manifold_dim
+    def input_metrics(self, x, u) -> dict[str, jax.Array]:
+        """No input metrics: ``{}``."""
+        return {}

@@ -6,7 +6,7 @@ of shape ``(n,)`` and one input ``u`` of shape ``(m,)``. Its state manifold is
 (all of R^n unless the model says otherwise; ``det R > 0`` for SO(3)).
 
 A model writes [``AbstractSystem.dynamics``][ambient.AbstractSystem.dynamics], the unmodified field
-``X(x, u)``, and declares its manifold. The modified field ``X~ = X - grad V``, ``V = 1/2 f^T S f``
+``X(x, u)``, and composes its manifold ([``AbstractManifold``][ambient.AbstractManifold]). The modified field ``X~ = X - grad V``, ``V = 1/2 f^T S f``
 ``(Sigma:tilde)``, is built here, once, for every model. Generic code (design, simulation, batch,
 reports, plots) calls only the methods below and never inspects a model's type or attributes.
 """
@@ -23,26 +23,31 @@ import numpy as np
 from .._errors import NotOnManifoldError, NotRegularError, ShapeError
 from .._validate import check_finite, check_shape, is_concrete, shape_str
 from .layout import StateLayout, safe_norm
+from .manifold import AbstractManifold
 
 
 class AbstractSystem(eqx.Module):
     """A control system ``dx/dt = X(x, u) - grad V(x)`` on R^``state_dim``.
 
-    **What a model must give:** ``state_dim`` and ``input_dim`` (static ints) and
-    [``dynamics``][ambient.AbstractSystem.dynamics].
+    Every member is either abstract, for the model to give, or final: a model never overrides
+    a concrete method, so what runs is always the code below.
 
-    **What a model may declare** (the defaults describe an unconstrained system on R^n):
-    [``layout``][ambient.AbstractSystem.layout],
+    **What a model gives:** ``state_dim`` and ``input_dim`` (static ints), its
+    [``layout``][ambient.AbstractSystem.layout] and
+    [``manifold``][ambient.AbstractSystem.manifold] (properties),
+    [``dynamics``][ambient.AbstractSystem.dynamics],
+    [``metrics``][ambient.AbstractSystem.metrics] (often just
+    [``standard_metrics``][ambient.AbstractSystem.standard_metrics]) and
+    [``input_metrics``][ambient.AbstractSystem.input_metrics].
+
+    **What every system then has**, from the manifold it composes:
     [``constraint``][ambient.AbstractSystem.constraint],
     [``constraint_weight``][ambient.AbstractSystem.constraint_weight],
     [``constraint_gain_name``][ambient.AbstractSystem.constraint_gain_name],
     [``codimension``][ambient.AbstractSystem.codimension],
-    [``domain_margin``][ambient.AbstractSystem.domain_margin],
-    [``distance``][ambient.AbstractSystem.distance], [``metrics``][ambient.AbstractSystem.metrics],
-    [``input_metrics``][ambient.AbstractSystem.input_metrics] and
-    [``explain_manifold_error``][ambient.AbstractSystem.explain_manifold_error].
-
-    **What every system then has** (never overridden):
+    [``domain_margin``][ambient.AbstractSystem.domain_margin] and
+    [``explain_manifold_error``][ambient.AbstractSystem.explain_manifold_error]; from its
+    layout, [``distance``][ambient.AbstractSystem.distance]; and, derived,
     [``vector_field``][ambient.AbstractSystem.vector_field],
     [``potential``][ambient.AbstractSystem.potential],
     [``potential_gradient``][ambient.AbstractSystem.potential_gradient],
@@ -64,6 +69,19 @@ class AbstractSystem(eqx.Module):
     input_dim: eqx.AbstractVar[int]
 
     # -- what a model writes -------------------------------------------------------------
+    @property
+    @abc.abstractmethod
+    def layout(self) -> StateLayout:
+        """The named components of a state ([``StateLayout``][ambient.StateLayout])."""
+
+    @property
+    @abc.abstractmethod
+    def manifold(self) -> AbstractManifold:
+        """The state manifold and its weight: [``Unconstrained``][ambient.Unconstrained],
+        [``LevelSet``][ambient.LevelSet], [``SO3Constraint``][ambient.SO3Constraint] or another
+        [``AbstractManifold``][ambient.AbstractManifold]. Built from the model's fields (a
+        property), so it follows them under ``jit``, ``vmap`` and ``eqx.tree_at``."""
+
     @abc.abstractmethod
     def dynamics(self, x: jax.Array, u: jax.Array) -> jax.Array:
         """``X(x, u)``, the ambient dynamics without the constraint term, shape ``(n,)``.
@@ -71,73 +89,62 @@ class AbstractSystem(eqx.Module):
         ``M`` must be invariant under it (section "The Setup").
         """
 
-    # -- what a model may declare --------------------------------------------------------
-    @property
-    def layout(self) -> StateLayout:
-        """The named components of a state (default: one Euclidean component ``x``)."""
-        return StateLayout.flat(self.state_dim)
+    @abc.abstractmethod
+    def metrics(self, x: jax.Array, x_ref: jax.Array) -> dict[str, jax.Array]:
+        """Named scalar errors of ``x`` against ``x_ref`` (both shape ``(n,)``); a model
+        without its own returns [``standard_metrics``][ambient.AbstractSystem.standard_metrics].
+        """
 
-    def constraint(self, x: jax.Array) -> jax.Array:
-        """``f(x)``, shape ``(q,)``, with ``M = f^-1(0)`` inside the domain (default ``q = 0``:
-        no constraint)."""
-        return jnp.zeros((0,), dtype=jnp.result_type(float))
+    @abc.abstractmethod
+    def input_metrics(self, x: jax.Array, u: jax.Array) -> dict[str, jax.Array]:
+        """Named scalars of the input ``u`` (shape ``(m,)``) at state ``x`` (``{}`` for none),
+        e.g. a vehicle's largest rotor thrust. A batch records the peak of each over the save
+        times ([``peak_input_metrics``][ambient.BatchResult.peak_input_metrics])."""
+
+    # -- from the manifold and the layout ------------------------------------------------
+    def constraint(self, x) -> jax.Array:
+        """``f(x)``, shape ``(q,)``, with ``M = f^-1(0)`` inside the domain (``q = 0`` when
+        unconstrained)."""
+        return self.manifold.constraint(self._x(x))
 
     def constraint_weight(self) -> jax.Array:
         """``S``: a symmetric positive semi-definite matrix of shape ``(q, q)``, or a 0-d array
-        ``s`` meaning ``s I`` (default ``1``, the identity).
+        ``s`` meaning ``s I``.
 
-        ``S = 0`` keeps ``X`` unmodified but keeps ``f`` for checks and metrics. The 0-d form
-        saves a ``(q, q)`` matrix-vector product in every evaluation of the field.
+        ``S = 0`` keeps ``X`` unmodified but keeps ``f`` for checks and metrics.
         """
-        return jnp.ones((), dtype=jnp.result_type(float))
+        return self.manifold.weight()
 
     @property
     def constraint_gain_name(self) -> str:
-        """How messages name the constraint gain (default ``"S"``; ``"k_e"`` for the
-        rigid body)."""
-        return "S"
+        """How messages name the constraint gain (``"S"``, or ``"k_e"`` for SO(3))."""
+        return self.manifold.gain_name
 
     def codimension(self) -> int:
-        """``n - dim M``: the rank ``J_f`` must have on M (default ``q``)."""
-        return self.constraint_dim
+        """``n - dim M``: the rank ``J_f`` must have on M."""
+        return self.manifold.codimension()
 
-    def domain_margin(self, x: jax.Array) -> jax.Array:
+    def domain_margin(self, x) -> jax.Array:
         """A scalar that is positive exactly on the open domain ``W`` in which
-        ``f^-1(0)`` is M (default 1: ``W = R^n``). For SO(3), ``det R``."""
-        return jnp.ones((), dtype=jnp.result_type(float))
+        ``f^-1(0)`` is M (1 for ``W = R^n``; ``det R`` for SO(3))."""
+        return self.manifold.domain_margin(self._x(x))
 
-    def distance(self, x: jax.Array, y: jax.Array) -> jax.Array:
-        """A distance between two states on M (default: the layout's, component-wise
-        geodesic, combined as a root sum of squares). Used by gain scheduling."""
+    def explain_manifold_error(self, x, tol: float) -> str:
+        """Why the concrete state ``x`` is farther than ``tol`` from M, in words."""
+        return self.manifold.explain(self._x(x), tol)
+
+    def distance(self, x, y) -> jax.Array:
+        """A distance between two states on M: the layout's, component-wise geodesic,
+        combined as a root sum of squares. Used by gain scheduling."""
         return self.layout.distance(x, y)
 
-    def metrics(self, x: jax.Array, x_ref: jax.Array) -> dict[str, jax.Array]:
-        """Named scalar errors of ``x`` against ``x_ref`` (both shape ``(n,)``).
-
-        Default: ``err``, the [``distance``][ambient.AbstractSystem.distance], and, for a
-        constrained system, ``drift``, ``||f(x)||``.
-        """
+    def standard_metrics(self, x, x_ref) -> dict[str, jax.Array]:
+        """``err``, the [``distance``][ambient.AbstractSystem.distance], and, for a
+        constrained system, ``drift``, ``||f(x)||``."""
         out = {"err": self.distance(x, x_ref)}
         if self.constraint_dim:
             out["drift"] = safe_norm(self.constraint(x))
         return out
-
-    def input_metrics(self, x: jax.Array, u: jax.Array) -> dict[str, jax.Array]:
-        """Named scalars of the input ``u`` (shape ``(m,)``) at state ``x`` (default none),
-        e.g. a vehicle's largest rotor thrust. A batch records the peak of each over the save
-        times ([``peak_input_metrics``][ambient.BatchResult.peak_input_metrics])."""
-        return {}
-
-    def explain_manifold_error(self, x: jax.Array, tol: float) -> str:
-        """Why the concrete state ``x`` is farther than ``tol`` from M, in words."""
-        f = float(safe_norm(self.constraint(x)))
-        msg = (
-            f"x is not on the state manifold M = f^-1(0): ||f(x)|| = {f:.3g} (tolerance {tol:.3g})"
-        )
-        margin = float(self.domain_margin(x))
-        if not margin > 0:
-            msg += f", and it lies outside the domain of f (domain margin {margin:.3g} <= 0)"
-        return msg + "."
 
     # -- derived, for every system -------------------------------------------------------
     @property
@@ -234,7 +241,7 @@ class AbstractSystem(eqx.Module):
 
         On M, ``f = 0``, so the constraint term contributes ``-J_f^T S J_f`` to the
         Jacobian of ``X~``: its modes normal to M decay at the rates ``l_i > 0`` (``2 k_e``,
-        six times, for the rigid body) and its tangent modes have ``l_i = 0``. A fixed-step
+        six times, for an SO(3) constraint) and its tangent modes have ``l_i = 0``. A fixed-step
         solver must resolve the largest rate; [``ambient.simulate``][] checks ``dt * l_n``
         against the solver's stability limit. Traceable (batch with ``jax.vmap``).
         """

@@ -14,9 +14,9 @@ Lee, Leok and McClamroch, "Geometric tracking control of a quadrotor UAV on SE(3
 [``unpack_state``][ambient.quadrotor.unpack_state]. The input is ``u = (f, M)``, shape ``(4,)``:
 total thrust ``f`` along ``-R e3`` and body torque ``M``.
 
-The manifold is ``R^3 x R^3 x SO(3) x R^3``; its constraint is the rigid body's
-(``ambient.manifolds.so3_constraint``): ``f = R^T R - I``, ``S = k_e/2 I``, codimension 6, domain
-``det R > 0``.
+The manifold is ``R^3 x R^3 x SO(3) x R^3``; it composes the rigid body's SO(3) part
+([``SO3Constraint``][ambient.SO3Constraint]): ``f = R^T R - I``, ``S = k_e/2 I``, codimension
+6, domain ``det R > 0``.
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ from .._core.layout import Component, StateLayout, safe_norm
 from .._core.system import AbstractSystem
 from .._validate import check_shape, check_symmetric_positive_definite, concrete_matrix
 from ..manifolds import so3
-from ..manifolds import so3_constraint as _attitude
+from ..manifolds.so3_constraint import SO3Constraint, check_gain
 
 #: ``(x (3,), v (3,), R (3, 3), Omega (3,))``: the quadrotor's state layout.
 LAYOUT = StateLayout(
@@ -42,6 +42,7 @@ LAYOUT = StateLayout(
     )
 )
 _HINT = "A quadrotor state is (x, v, R.reshape(9), Omega)."
+_R_START = LAYOUT.slice("R").start
 
 #: ``e3``, pointing down in Lee's frame.
 E3 = np.array([0.0, 0.0, 1.0])
@@ -154,7 +155,7 @@ class Quadrotor(AbstractSystem):
         self.gravity = jnp.asarray(g)
         self.arm = jnp.asarray(_positive("arm", arm))
         self.c_tau_f = jnp.asarray(_positive("c_tau_f", c_tau_f))
-        self.k_e = _attitude.check_gain(k_e)
+        self.k_e = check_gain(k_e)
         limited = f_max is not None
         self.rotor_limits = jnp.asarray(limited)
         self.f_min = jnp.asarray(0.0 if limited else -np.inf)
@@ -166,27 +167,12 @@ class Quadrotor(AbstractSystem):
     def layout(self) -> StateLayout:
         return LAYOUT
 
-    def constraint(self, x) -> jax.Array:
-        """``f(x) = R^T R - I`` flattened row-major, shape ``(9,)``."""
-        return _attitude.constraint(unpack_state(x)[2])
-
-    def constraint_weight(self) -> jax.Array:
-        """``S = k_e/2 I``, so ``-grad V = -k_e R (R^T R - I)`` in the ``R`` block."""
-        return _attitude.constraint_weight(self.k_e)
-
     @property
-    def constraint_gain_name(self) -> str:
-        return "k_e"
-
-    def codimension(self) -> int:
-        return _attitude.CODIMENSION
-
-    def domain_margin(self, x) -> jax.Array:
-        """``det R``."""
-        return _attitude.domain_margin(unpack_state(x)[2])
-
-    def explain_manifold_error(self, x, tol: float) -> str:
-        return _attitude.explain(unpack_state(x)[2], tol)
+    def manifold(self) -> SO3Constraint:
+        """The rigid body's SO(3) part on ``R``
+        ([``SO3Constraint``][ambient.SO3Constraint]): ``f = R^T R - I``, ``S = k_e/2 I``, so
+        ``-grad V = -k_e R (R^T R - I)`` in the ``R`` block."""
+        return SO3Constraint(self.k_e, _R_START)
 
     def metrics(self, x, x_ref) -> dict[str, jax.Array]:
         """Errors of ``x`` against ``x_ref``: ``err_x = |x - x_ref|``, ``err_v``,

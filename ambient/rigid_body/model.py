@@ -25,7 +25,7 @@ from .._validate import (
     concrete_matrix,
 )
 from ..manifolds import so3
-from ..manifolds import so3_constraint as _attitude
+from ..manifolds.so3_constraint import SO3Constraint, check_gain
 
 #: ``(R (3, 3), Omega (3,))``: the rigid body's state layout.
 LAYOUT = StateLayout((Component.rotation("R"), Component.euclidean("Omega", 3)))
@@ -74,41 +74,21 @@ class AbstractRigidBody(AbstractSystem):
     def layout(self) -> StateLayout:
         return LAYOUT
 
-    # -- the constraint  f(R, Omega) = R^T R - I  and  V = k_e/4 ||f||^2 ------------------
-    def constraint(self, x) -> jax.Array:
-        """``f(x) = R^T R - I`` flattened row-major, shape ``(9,)``; ``M = f^-1(0)`` in W."""
-        R, _ = unpack_state(x)
-        return _attitude.constraint(R)
-
-    def constraint_weight(self) -> jax.Array:
-        """``S = k_e/2 I`` (as the 0-d ``k_e/2``), so ``V = k_e/4 ||R^T R - I||^2`` and
-        ``grad V = (k_e R (R^T R - I), 0)``.
-
-        The paper prints ``grad_R V = -k_e R (R^T R - I)``; that sign is a typo. Its modified
-        dynamics ``(rigid:tilde:eq)`` subtract ``+k_e R (R^T R - I)``, as here.
-        """
-        return _attitude.constraint_weight(self.k_e)
-
     @property
-    def constraint_gain_name(self) -> str:
-        return "k_e"
-
-    def codimension(self) -> int:
-        return _attitude.CODIMENSION
-
-    def domain_margin(self, x) -> jax.Array:
-        """``det R``: ``f^-1(0)`` is O(3) x R^3, and ``det R > 0`` keeps the SO(3) half."""
-        R, _ = unpack_state(x)
-        return _attitude.domain_margin(R)
-
-    def explain_manifold_error(self, x, tol: float) -> str:
-        R, _ = unpack_state(x)
-        return _attitude.explain(R, tol)
+    def manifold(self) -> SO3Constraint:
+        """``f = R^T R - I`` on ``det R > 0`` with ``S = k_e/2 I``, so
+        ``V = k_e/4 ||R^T R - I||^2`` and ``grad V = (k_e R (R^T R - I), 0)``: the
+        [``SO3Constraint``][ambient.SO3Constraint] on ``R``."""
+        return SO3Constraint(self.k_e)
 
     def metrics(self, x, x_ref) -> dict[str, jax.Array]:
         """``err_R = ||R - R_ref||``, ``err_Omega = ||Omega - Omega_ref||`` and the drift
         ``||R^T R - I||`` (all Frobenius; their gradients at zero error are 0, not NaN)."""
         return _attitude_metrics(x, x_ref)
+
+    def input_metrics(self, x, u) -> dict[str, jax.Array]:
+        """No input metrics: ``{}``."""
+        return {}
 
     # -- physics shared by the models ----------------------------------------------------
     def torque_free_input(self, x) -> jax.Array:
@@ -128,7 +108,7 @@ def _inertia_and_gain(inertia, k_e) -> tuple[jax.Array, jax.Array]:
     inertia = np.eye(3) if inertia is None else inertia
     inertia = concrete_matrix("inertia", inertia, (3, 3))
     check_symmetric_positive_definite("inertia", inertia)
-    return jnp.asarray(inertia), _attitude.check_gain(k_e)
+    return jnp.asarray(inertia), check_gain(k_e)
 
 
 class RigidBody(AbstractRigidBody):
