@@ -19,7 +19,8 @@ import jax.numpy as jnp
 from .._core.layout import Component, StateLayout
 from .._core.system import AbstractSystem
 from .._validate import check_shape
-from ..manifolds import so3, so3_constraint
+from ..manifolds import so3
+from ..manifolds.so3_constraint import SO3Constraint, check_gain
 
 
 def _layout(bias: bool) -> StateLayout:
@@ -28,28 +29,20 @@ def _layout(bias: bool) -> StateLayout:
 
 
 class _SO3Part(AbstractSystem):
-    """The SO(3) constraint on the component ``R`` of the layout."""
+    """The SO(3) constraint on the component ``R`` (first in the layout), composed; the
+    standard metrics; no input metrics."""
 
     k_e: eqx.AbstractVar[jax.Array]
 
-    def constraint(self, x) -> jax.Array:
-        return so3_constraint.constraint(self.layout.unpack(x)["R"])
-
-    def constraint_weight(self) -> jax.Array:
-        return so3_constraint.constraint_weight(self.k_e)
-
     @property
-    def constraint_gain_name(self) -> str:
-        return "k_e"
+    def manifold(self) -> SO3Constraint:
+        return SO3Constraint(self.k_e)
 
-    def codimension(self) -> int:
-        return so3_constraint.CODIMENSION
+    def metrics(self, x, x_ref) -> dict[str, jax.Array]:
+        return self.standard_metrics(x, x_ref)
 
-    def domain_margin(self, x) -> jax.Array:
-        return so3_constraint.domain_margin(self.layout.unpack(x)["R"])
-
-    def explain_manifold_error(self, x, tol: float) -> str:
-        return so3_constraint.explain(self.layout.unpack(x)["R"], tol)
+    def input_metrics(self, x, u) -> dict[str, jax.Array]:
+        return {}
 
 
 class AttitudeKinematics(_SO3Part):
@@ -67,7 +60,7 @@ class AttitudeKinematics(_SO3Part):
     input_dim: int = eqx.field(static=True)
 
     def __init__(self, k_e: float = 1.0, estimate_bias: bool = False):
-        self.k_e = so3_constraint.check_gain(k_e)
+        self.k_e = check_gain(k_e)
         self.estimate_bias = bool(estimate_bias)
         self.state_dim, self.input_dim = (12 if estimate_bias else 9), 3
 
@@ -104,7 +97,7 @@ class AttitudeErrorSystem(_SO3Part):
     input_dim: int = eqx.field(static=True)
 
     def __init__(self, references, k_e: float = 1.0, estimate_bias: bool = False):
-        self.k_e = so3_constraint.check_gain(k_e)
+        self.k_e = check_gain(k_e)
         self.references = jnp.asarray(references, dtype=jnp.float64)
         self.estimate_bias = bool(estimate_bias)
         self.state_dim = self.input_dim = 12 if estimate_bias else 9
