@@ -36,6 +36,9 @@ from ._core.controller import AbstractController as AbstractController
 from ._core.controller import AbstractStaticController as AbstractStaticController
 from ._core.layout import Component as Component
 from ._core.layout import StateLayout as StateLayout
+from ._core.manifold import AbstractManifold as AbstractManifold
+from ._core.manifold import LevelSet as LevelSet
+from ._core.manifold import Unconstrained as Unconstrained
 from ._core.system import AbstractSystem as AbstractSystem
 
 # linearization and design
@@ -89,6 +92,7 @@ from ._simulation.simulate import simulate as simulate
 from ._simulation.simulate import solve_closed_loop as solve_closed_loop
 from ._simulation.solvers import RK4 as RK4
 from ._simulation.stability import stable_step_limit as stable_step_limit
+from ._simulation.status import Status as Status
 from ._simulation.trajectory import Trajectory as Trajectory
 
 # the differentiable Monte-Carlo cost and gain tuning
@@ -107,5 +111,6 @@ from .manifolds import so3 as so3
 from .manifolds import sphere as sphere
 from .manifolds.sampling import sample_ball as sample_ball
 from .manifolds.sampling import sample_rotations as sample_rotations
+from .manifolds.so3_constraint import SO3Constraint as SO3Constraint
 
 __version__ = "0.1.0"
