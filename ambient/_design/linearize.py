@@ -15,7 +15,16 @@ import numpy as np
 
 from .._core.system import AbstractSystem
 from .._errors import NotEquilibriumError, ReferenceTrajectoryError, ShapeError
-from .._validate import check_finite, check_shape, positive_number, shape_str, worst_violation
+from .._validate import (
+    check_finite,
+    check_shape,
+    positive_number,
+    shape_str,
+    time_grid,
+    tolerance,
+    worst_violation,
+)
+from .continuity import check_continuity
 from .linear_system import LinearSystem
 
 
@@ -143,13 +152,23 @@ def linearize_along(
     - ``x_ref``, ``u_ref``: JAX-traceable functions of a scalar time, returning shapes
       ``(n,)`` and ``(m,)`` (for the rigid body, ``ref.state`` and ``ref.u`` of a
       [``RigidBodyReference``][ambient.rigid_body.RigidBodyReference]).
-    - ``ts``: sample times at which the reference is checked, shape ``(T,)``.
-    - ``tol``: the largest residual accepted.
+    - ``ts``: sample times at which the reference is checked, shape ``(T,)``, ``T >= 2``,
+      strictly increasing.
+    - ``tol``: the largest residual accepted, finite and ``> 0``.
+
+    Between consecutive sample times, ``x0`` must also be continuous: ``x0(b) - x0(a)`` must
+    equal the integral of its autodiff derivative (see ``ambient/_design/continuity.py``), so
+    a reference that jumps between samples (in the attitude, the velocity, the rate...) is
+    refused, not only one that is wrong at a sample.
 
     **Raises:** [``ReferenceTrajectoryError``][ambient.ReferenceTrajectoryError] when ``x0(t)``
-    leaves M or does not satisfy ``dx0/dt = X~(x0, u0)``, stating the residual and the time;
-    [``ShapeError``][ambient.ShapeError] when the reference has the wrong shapes.
+    leaves M, does not satisfy ``dx0/dt = X~(x0, u0)`` or jumps, stating the residual and the
+    (first) time; [``ShapeError``][ambient.ShapeError] when the reference or ``ts`` has the
+    wrong shape; [``ArgumentError``][ambient.ArgumentError] for an unsorted ``ts`` or a ``tol``
+    that is not finite and positive.
     """
+    tol = tolerance("tol", tol)
+    ts_np = time_grid("ts", ts)
     n, m = system.state_dim, system.input_dim
     t_probe = jnp.zeros(())
     for name, fn, dim in (("x_ref(t)", x_ref, n), ("u_ref(t)", u_ref, m)):
@@ -159,7 +178,6 @@ def linearize_along(
                 f"{name} must return shape ({dim},) for a scalar t, got shape {shape_str(shape)}."
             )
     lin = TrajectoryLinearization(system, x_ref, u_ref)
-    ts_np = np.asarray(ts, dtype=np.float64).reshape(-1)
     res = lin.residuals(ts_np)
     what = {
         "manifold": "leaves the manifold: manifold error of x0(t)",
@@ -173,4 +191,8 @@ def linearize_along(
                 f"The reference {what[name]} = {r[i]:.3g} at t = {ts_np[i]:.6g} "
                 f"(tolerance {tol:.3g}; largest over {ts_np.size} sample times)."
             )
+    columns = system.layout.columns()
+    check_continuity(
+        x_ref, ts_np, tol=tol, name="x_ref", describe=lambda i: f"{columns[i]} (entry {i})"
+    )
     return lin

@@ -21,13 +21,18 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from .._core.controller import AbstractStaticController
-from .._errors import GainConditionError
+from .._design.continuity import check_continuity
+from .._errors import ArgumentTypeError, GainConditionError
 from .._validate import positive_number
 from ..manifolds import so3
-from .model import E3, Quadrotor, attitude_error, unpack_state
+from .model import E3, LAYOUT, Quadrotor, attitude_error, unpack_state
 from .reference import FlatReference, frame_from_thrust_axis
+
+#: Where the reference is checked for jumps by default: ``t = 0, 0.1, ..., 10``.
+_CHECK_TS = np.linspace(0.0, 10.0, 101)
 
 
 def _gain(name: str, value) -> jax.Array:
@@ -48,6 +53,8 @@ class LeeController(AbstractStaticController):
       plant simulated may differ.
     - ``k_x``, ``k_v``, ``k_R``, ``k_Omega``: positive gains. The defaults are Lee 2010's:
       ``k_x = 16 m``, ``k_v = 5.6 m``, ``k_R = 8.81``, ``k_Omega = 2.54``.
+    - ``check_ts``: times between which the reference's state ``(x_d, v_d, R_d, Omega_d)`` must
+      not jump (default ``t = 0, 0.1, ..., 10``; ``None`` skips the check).
 
     **Raises:** [``GainConditionError``][ambient.GainConditionError] for a gain that is not
     positive.
@@ -71,7 +78,24 @@ class LeeController(AbstractStaticController):
         k_v: float | None = None,
         k_R: float = 8.81,
         k_Omega: float = 2.54,
+        check_ts=_CHECK_TS,
     ):
+        if not isinstance(reference, FlatReference):
+            raise ArgumentTypeError(
+                f"reference must be an ambient.quadrotor.FlatReference, got "
+                f"{type(reference).__name__}; a reference of another model (a rigid body's "
+                "RigidBodyReference, say) does not give the flat outputs Lee's law tracks."
+            )
+        if not isinstance(quadrotor, Quadrotor):
+            raise ArgumentTypeError(
+                f"quadrotor must be an ambient.quadrotor.Quadrotor, got {type(quadrotor).__name__}."
+            )
+        if check_ts is not None:  # the flat state (x, v, R, Omega) must not jump
+            columns = LAYOUT.columns()
+            check_continuity(
+                reference.state, check_ts, name="the flat reference's state",
+                describe=lambda i: columns[i],
+            )  # fmt: skip
         m = float(quadrotor.mass)
         self.flat = reference
         self.mass = quadrotor.mass

@@ -183,6 +183,12 @@ def _as_reference(reference, check_ts, check_tol) -> RigidBodyReference:
             "reference must be a RigidBodyReference (e.g. ambient.rigid_body.paper_reference()) "
             f"or a rotation matrix for a reference at rest, got {describe(reference)}."
         )
+    if isinstance(reference, eqx.Module) and not isinstance(reference, RigidBodyReference):
+        raise ArgumentTypeError(
+            f"reference must be a RigidBodyReference or a rotation matrix, got a "
+            f"{type(reference).__name__}: a reference of another model (a quadrotor's "
+            "FlatReference, say) does not describe the rigid body's attitude and rate."
+        )
     if not isinstance(reference, RigidBodyReference):
         reference = constant_reference(reference)
     if check_ts is not None:

@@ -9,18 +9,19 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._design.continuity import check_continuity
 from .._errors import ArgumentTypeError, ReferenceTrajectoryError, ShapeError
 from .._validate import (
     as_real_array,
     check_finite,
     check_shape,
     describe,
-    positive_number,
     shape_str,
+    tolerance,
     worst_violation,
 )
 from ..manifolds import so3
-from .model import pack_state
+from .model import LAYOUT, pack_state
 
 #: The times at which tracking controllers check their reference by default.
 DEFAULT_CHECK_TS = np.linspace(0.0, 10.0, 101)
@@ -92,11 +93,12 @@ class RigidBodyReference(eqx.Module):
 
     def check(self, ts, tol: float = 1e-8) -> RigidBodyReference:
         """Raise [``ReferenceTrajectoryError``][ambient.ReferenceTrajectoryError] if any residual
-        at ``ts`` exceeds ``tol``, naming the residual, its size and the time; return ``self``
-        otherwise."""
+        at ``ts`` exceeds ``tol``, naming the residual, its size and the time, or if the state
+        ``(R0, Omega0)`` jumps between two consecutive times of ``ts`` (naming the first such
+        interval); return ``self`` otherwise. ``tol`` must be finite and ``> 0``."""
         ts_np = np.asarray(as_real_array("ts", ts), dtype=np.float64).reshape(-1)
         check_finite("ts", ts_np)
-        tol = positive_number("tol", tol)
+        tol = tolerance("tol", tol)
         for name, r in self.residuals(ts_np).items():
             i = worst_violation(r, tol)
             if i is not None:
@@ -104,6 +106,12 @@ class RigidBodyReference(eqx.Module):
                     f"The reference violates {name} at t = {ts_np[i]:.6g}: residual "
                     f"{r[i]:.3g} > tolerance {tol:.3g} (see (ref:traj:rigid))."
                 )
+        if ts_np.size >= 2:
+            columns = LAYOUT.columns()
+            check_continuity(
+                self.state, ts_np, tol=tol, name="the reference state",
+                describe=lambda i: columns[i],
+            )  # fmt: skip
         return self
 
 
