@@ -23,8 +23,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._design.linearize import TrajectoryLinearization, linearize_along
-from .._errors import ShapeError
-from .._validate import concrete_matrix, shape_str
+from .._errors import ArgumentTypeError, ShapeError
+from .._validate import as_real_array, concrete_matrix, finite_number, shape_str
 from ..manifolds import so3
 from .model import E3, Quadrotor, pack_state
 
@@ -64,6 +64,16 @@ class FlatReference(eqx.Module):
     gravity: jax.Array
 
     def __init__(self, position: Callable, heading: Callable, quadrotor: Quadrotor):
+        if not isinstance(quadrotor, Quadrotor):
+            raise ArgumentTypeError(
+                f"quadrotor must be an ambient.quadrotor.Quadrotor, got {type(quadrotor).__name__}."
+            )
+        for name, fn in (("position", position), ("heading", heading)):
+            if not callable(fn):
+                raise ArgumentTypeError(
+                    f"{name} must be a JAX function of the time t returning shape (3,), got "
+                    f"{type(fn).__name__}."
+                )
         t = jnp.zeros(())
         for name, fn in (("position", position), ("heading", heading)):
             shape = tuple(jax.eval_shape(fn, t).shape)
@@ -173,14 +183,16 @@ class HarmonicPosition(eqx.Module):
         self, offset=0.0, velocity=0.0, sin_amplitude=0.0, cos_amplitude=0.0, frequency=0.0
     ):
         def vec(name, v):
-            arr = np.broadcast_to(np.asarray(v, dtype=np.float64), (3,))
+            if isinstance(v, bool):
+                finite_number(name, v)  # refuses a flag with the one message
+            arr = np.broadcast_to(np.asarray(as_real_array(name, v), dtype=np.float64), (3,))
             return jnp.asarray(concrete_matrix(name, arr, (3,)))
 
         self.offset = vec("offset", offset)
         self.velocity = vec("velocity", velocity)
         self.sin_amplitude = vec("sin_amplitude", sin_amplitude)
         self.cos_amplitude = vec("cos_amplitude", cos_amplitude)
-        self.frequency = jnp.asarray(float(frequency))
+        self.frequency = jnp.asarray(finite_number("frequency", frequency))
 
     def __call__(self, t) -> jax.Array:
         wt = self.frequency * t
@@ -200,8 +212,8 @@ class PlanarHeading(eqx.Module):
     yaw: jax.Array
 
     def __init__(self, rate=0.0, yaw=0.0):
-        self.rate = jnp.asarray(float(rate))
-        self.yaw = jnp.asarray(float(yaw))
+        self.rate = jnp.asarray(finite_number("rate", rate))
+        self.yaw = jnp.asarray(finite_number("yaw", yaw))
 
     def __call__(self, t) -> jax.Array:
         a = self.rate * t + self.yaw

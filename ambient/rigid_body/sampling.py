@@ -15,6 +15,7 @@ import numpy as np
 from .._errors import ArgumentError
 from .._validate import (
     as_real_array,
+    check_bool,
     check_symmetric_positive_definite,
     concrete_matrix,
     positive_int,
@@ -90,6 +91,8 @@ def sample_inertia(key, n: int, low, high, *, rotate: bool = True) -> np.ndarray
     """``n`` inertia matrices ``Q diag(J) Q^T``, shape ``(n, 3, 3)``: principal moments ``J`` from
     [``sample_principal_moments``][ambient.rigid_body.sample_principal_moments] and, with
     ``rotate``, principal axes ``Q`` uniform on SO(3) (else ``Q = I``)."""
+    n = positive_int("n", n)
+    rotate = check_bool("rotate", rotate)
     k_moments, k_axes = jax.random.split(random_key(key))
     J = sample_principal_moments(k_moments, n, low, high)
     if not rotate:
