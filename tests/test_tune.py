@@ -20,7 +20,7 @@ from hypothesis import given, settings
 
 import ambient
 from ambient import rigid_body as rb
-from ambient._tune.tune import _loss_and_grad
+from ambient._tune.tune import loss_and_grad
 
 R0 = np.diag([-1.0, -1.0, 1.0])
 BODY = rb.RigidBody(k_e=1.0)
@@ -245,7 +245,7 @@ def test_lqr_tuning_gradient_agrees_with_central_differences_and_tuning_lowers_t
     par = ambient.LQRWeights(lin, Q0, np.eye(3))
     theta = par.init(BODY, sf)
     # The function ambient.tune differentiates (through K = lqr_gain(A, B, Q, R)).
-    value, g = _loss_and_grad(par, BODY, sf, cost, theta)
+    value, g = loss_and_grad(par, BODY, sf, cost, theta)
     rng = np.random.default_rng(1)
     v = {k: rng.normal(size=a.shape) for k, a in theta.items()}
     exact = sum(float(np.sum(np.asarray(g[k]) * v[k])) for k in theta)

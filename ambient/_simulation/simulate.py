@@ -60,13 +60,13 @@ def check_modules(system, controller) -> None:
         system,
         AbstractSystem,
         "system",
-        "ambient.rigid_body.RigidBody(), ambient.ConstrainedSystem(...)",
+        "a model package's system, ambient.ConstrainedSystem(...)",
     )
     _require(
         controller,
         AbstractController,
         "controller",
-        "ambient.rigid_body.PDStabilizer(...), ambient.StateFeedback(...)",
+        "a model package's controller, ambient.StateFeedback(...)",
     )
 
 

@@ -293,7 +293,7 @@ def tune(
 
     losses, norms, thetas = [], [], []
     for k in range(int(steps) + 1):
-        loss, grads = _loss_and_grad(parametrization, system, controller, cost, theta)
+        loss, grads = loss_and_grad(parametrization, system, controller, cost, theta)
         loss = float(loss)
         losses.append(loss if np.isfinite(loss) else np.nan)
         norms.append(_norm(grads))
@@ -318,7 +318,7 @@ def _norm(tree) -> float:
     return float(np.sqrt(sum(np.sum(np.square(a)) for a in jax.tree_util.tree_leaves(tree))))
 
 
-def _loss_and_grad(parametrization, system, controller, cost, theta):
+def loss_and_grad(parametrization, system, controller, cost, theta):
     """``(J(theta), dJ/dtheta)``: the modules' gradient from the compiled
     [``MonteCarloCost.value_and_grad``][ambient.MonteCarloCost.value_and_grad] (shared with every
     other call on modules of this kind), pulled back through the parametrization, which runs

@@ -62,18 +62,18 @@ def pid_matrix(K_P, K_I, K_D) -> np.ndarray:
 
 def tracking_epsilon_bound(k_P: float, K_D) -> float:
     """Theorem ``delta:4``'s bound: ``min{sqrt(k_P), 4 k_P l_min(K_D) / (4 k_P + l_max(K_D)^2)}``."""
-    k_P, K_D = _check_kp_kd(k_P, K_D)
+    k_P, K_D = check_kp_kd(k_P, K_D)
     eig = np.linalg.eigvalsh(K_D)
     return float(min(np.sqrt(k_P), 4 * k_P * eig[0] / (4 * k_P + eig[-1] ** 2)))
 
 
-def _pd_gains(K_P, K_D) -> tuple[jax.Array, jax.Array]:
+def pd_gains(K_P, K_D) -> tuple[jax.Array, jax.Array]:
     """``(K_P, K_D)`` as ``(3, 3)`` arrays, after the test of ``(point:stab:Hurwitz)``."""
     check_hurwitz("[[0, I], [-K_P, -K_D]]", pd_matrix(K_P, K_D), what="(point:stab:Hurwitz)")
     return jnp.asarray(gain_matrix("K_P", K_P)), jnp.asarray(gain_matrix("K_D", K_D))
 
 
-def _pid_gains(K_P, K_I, K_D) -> tuple[jax.Array, jax.Array, jax.Array]:
+def pid_gains(K_P, K_I, K_D) -> tuple[jax.Array, jax.Array, jax.Array]:
     """``(K_P, K_I, K_D)`` as ``(3, 3)`` arrays, after the test of ``(PID:poly)``."""
     m = pid_matrix(K_P, K_I, K_D)
     check_hurwitz("The PID companion matrix", m, what="roots of (PID:poly)")
@@ -81,7 +81,8 @@ def _pid_gains(K_P, K_I, K_D) -> tuple[jax.Array, jax.Array, jax.Array]:
     return g[0], g[1], g[2]
 
 
-def _check_kp_kd(k_P, K_D) -> tuple[float, np.ndarray]:
+def check_kp_kd(k_P, K_D) -> tuple[float, np.ndarray]:
+    """``k_P > 0`` and ``K_D`` of Theorem delta:3 as a float and a ``(3, 3)`` array."""
     k_P = real_scalar("k_P", k_P, what="a positive number (Theorem delta:3: k_P I)")
     if not np.isfinite(k_P) or k_P <= 0:
         raise GainConditionError(f"k_P must be a positive number (Theorem delta:3), got {k_P!r}.")
@@ -137,7 +138,7 @@ class PDStabilizer(AbstractRestController, AbstractStaticController):
 
     def __init__(self, R0, K_P, K_D):
         self.R0 = so3.check(R0, 1e-9, name="R0")
-        self.K_P, self.K_D = _pd_gains(K_P, K_D)
+        self.K_P, self.K_D = pd_gains(K_P, K_D)
 
     def control(self, t, x):
         R, Omega = unpack_state(x)
@@ -161,7 +162,7 @@ class PIDStabilizer(AbstractRestController):
 
     def __init__(self, R0, K_P, K_I, K_D):
         self.R0 = so3.check(R0, 1e-9, name="R0")
-        self.K_P, self.K_I, self.K_D = _pid_gains(K_P, K_I, K_D)
+        self.K_P, self.K_I, self.K_D = pid_gains(K_P, K_I, K_D)
 
     def init_state(self):
         return jnp.zeros(3)
@@ -207,7 +208,7 @@ class TrackingCompensatedPD(AbstractTrackingController, AbstractStaticController
 
     def __init__(self, reference, K_P, K_D, *, check_ts=DEFAULT_CHECK_TS, check_tol=1e-8):
         self.ref = _as_reference(reference, check_ts, check_tol)
-        self.K_P, self.K_D = _pd_gains(K_P, K_D)
+        self.K_P, self.K_D = pd_gains(K_P, K_D)
 
     def control(self, t, x):
         zk, dOm, Om0, u0 = self.errors(t, x)
@@ -230,7 +231,7 @@ class TrackingCompensatedPID(AbstractTrackingController):
 
     def __init__(self, reference, K_P, K_I, K_D, *, check_ts=DEFAULT_CHECK_TS, check_tol=1e-8):
         self.ref = _as_reference(reference, check_ts, check_tol)
-        self.K_P, self.K_I, self.K_D = _pid_gains(K_P, K_I, K_D)
+        self.K_P, self.K_I, self.K_D = pid_gains(K_P, K_I, K_D)
 
     def init_state(self):
         return jnp.zeros(3)
@@ -265,7 +266,7 @@ class TrackingPD(AbstractTrackingController, AbstractStaticController):
 
     def __init__(self, reference, k_P, K_D, *, check_ts=DEFAULT_CHECK_TS, check_tol=1e-8):
         self.ref = _as_reference(reference, check_ts, check_tol)
-        k_P, K_D = _check_kp_kd(k_P, K_D)
+        k_P, K_D = check_kp_kd(k_P, K_D)
         self.k_P = jnp.asarray(k_P)
         self.K_D = jnp.asarray(K_D)
 
@@ -293,7 +294,7 @@ class TrackingPDCrossTerm(AbstractTrackingController, AbstractStaticController):
 
     def __init__(self, reference, k_P, K_D, eps, *, check_ts=DEFAULT_CHECK_TS, check_tol=1e-8):
         self.ref = _as_reference(reference, check_ts, check_tol)
-        k_P, K_D = _check_kp_kd(k_P, K_D)
+        k_P, K_D = check_kp_kd(k_P, K_D)
         eps = real_scalar("eps", eps, what="a positive number (Theorem delta:4)")
         bound = tracking_epsilon_bound(k_P, K_D)
         if not (0 < eps < bound):

@@ -104,7 +104,8 @@ class AbstractRigidBody(AbstractSystem):
         return pack_state(R @ so3.hat(Omega), dOmega)
 
 
-def _inertia_and_gain(inertia, k_e) -> tuple[jax.Array, jax.Array]:
+def inertia_and_gain(inertia, k_e) -> tuple[jax.Array, jax.Array]:
+    """The checked ``(inertia, k_e)`` of a rigid-body model (identity inertia by default)."""
     inertia = np.eye(3) if inertia is None else inertia
     inertia = concrete_matrix("inertia", inertia, (3, 3))
     check_symmetric_positive_definite("inertia", inertia)
@@ -139,7 +140,7 @@ class RigidBody(AbstractRigidBody):
     input_dim: int = eqx.field(static=True)
 
     def __init__(self, inertia=None, k_e: float = 1.0):
-        self.inertia, self.k_e = _inertia_and_gain(inertia, k_e)
+        self.inertia, self.k_e = inertia_and_gain(inertia, k_e)
         self.state_dim, self.input_dim = 12, 3
 
     def dynamics(self, x, u) -> jax.Array:

@@ -18,7 +18,7 @@ import numpy as np
 from .._core.controller import AbstractController
 from .._errors import ArgumentTypeError
 from .._validate import check_symmetric_positive_definite, concrete_matrix
-from .model import AbstractRigidBody, _inertia_and_gain, gyroscopic, unpack_state
+from .model import AbstractRigidBody, gyroscopic, inertia_and_gain, unpack_state
 
 
 class TorqueRigidBody(AbstractRigidBody):
@@ -38,7 +38,7 @@ class TorqueRigidBody(AbstractRigidBody):
     input_dim: int = eqx.field(static=True)
 
     def __init__(self, inertia=None, k_e: float = 1.0):
-        self.inertia, self.k_e = _inertia_and_gain(inertia, k_e)
+        self.inertia, self.k_e = inertia_and_gain(inertia, k_e)
         self.state_dim, self.input_dim = 12, 3
 
     def dynamics(self, x, tau) -> jax.Array:

@@ -39,7 +39,7 @@ from .._tune.tune import (
     spd,
     spd_inverse,
 )
-from .control import _check_kp_kd, _pd_gains, _pid_gains, tracking_epsilon_bound
+from .control import check_kp_kd, pd_gains, pid_gains, tracking_epsilon_bound
 
 
 def epsilon_bound(k_P, K_D) -> jax.Array:
@@ -79,7 +79,7 @@ class PDGains(Parametrization):
         return system, eqx.tree_at(lambda c: (c.K_P, c.K_D), controller, (K_P, K_D))
 
     def check(self, system, controller):
-        _pd_gains(np.asarray(controller.K_P), np.asarray(controller.K_D))
+        pd_gains(np.asarray(controller.K_P), np.asarray(controller.K_D))
 
 
 class PIDGains(Parametrization):
@@ -115,7 +115,7 @@ class PIDGains(Parametrization):
         return system, eqx.tree_at(lambda c: (c.K_P, c.K_I, c.K_D), controller, new)
 
     def check(self, system, controller):
-        _pid_gains(*(np.asarray(getattr(controller, k)) for k in ("K_P", "K_I", "K_D")))
+        pid_gains(*(np.asarray(getattr(controller, k)) for k in ("K_P", "K_I", "K_D")))
 
 
 def _kp_kd_init(controller, eps: float) -> dict[str, jax.Array]:
@@ -144,7 +144,7 @@ class TrackingPDGains(Parametrization):
         return system, eqx.tree_at(lambda c: (c.k_P, c.K_D), controller, (k_P, K_D))
 
     def check(self, system, controller):
-        _check_kp_kd(float(controller.k_P), np.asarray(controller.K_D))
+        check_kp_kd(float(controller.k_P), np.asarray(controller.K_D))
 
 
 class CrossTermGains(Parametrization):
@@ -169,7 +169,7 @@ class CrossTermGains(Parametrization):
         return system, eqx.tree_at(lambda c: (c.k_P, c.K_D, c.eps), controller, (k_P, K_D, eps))
 
     def check(self, system, controller):
-        _check_kp_kd(float(controller.k_P), np.asarray(controller.K_D))
+        check_kp_kd(float(controller.k_P), np.asarray(controller.K_D))
         bound = tracking_epsilon_bound(float(controller.k_P), np.asarray(controller.K_D))
         eps = float(controller.eps)
         if not 0 < eps < bound:

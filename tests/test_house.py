@@ -1,0 +1,258 @@
+"""The rooms of the house: generic code names no model, nothing imports in a circle, every model
+has one import path, and the contract's classes are abstract or final.
+
+The model-specific names are not listed by hand: they are read from the models themselves (the
+metrics they declare, the classes their packages export), so a new metric or model is covered.
+"""
+
+from __future__ import annotations
+
+import ast
+import importlib
+import inspect
+import pathlib
+import re
+import types
+
+import jax.numpy as jnp
+import pytest
+
+import ambient
+import ambient.experiments
+import ambient.plot
+
+ROOT = pathlib.Path(ambient.__file__).parent
+MODELS = ("rigid_body", "quadrotor", "spherical_pendulum")
+GENERIC_ROOMS = ("_core", "_design", "_simulation", "_batch", "_tune", "_estimation")
+
+
+def _module_name(path: pathlib.Path) -> str:
+    parts = list(path.relative_to(ROOT.parent).with_suffix("").parts)
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+MODULES = {_module_name(p): p for p in ROOT.rglob("*.py")}
+GENERIC = sorted(
+    name
+    for name in MODULES
+    if name == "ambient.plot" or name.split(".")[1:2] and name.split(".")[1] in GENERIC_ROOMS
+)
+
+
+def _model_metric_names() -> set[str]:
+    # What the models declare, minus the contract's standard names.
+    rb, quad = ambient.rigid_body, ambient.quadrotor
+    names = set(rb.RigidBody().metrics(jnp.zeros(12), jnp.zeros(12)))
+    q, x = quad.Quadrotor(), quad.hover_state()
+    names |= set(q.metrics(x, x)) | set(q.input_metrics(x, q.hover_input()))
+    sp = ambient.spherical_pendulum.system()
+    x = ambient.spherical_pendulum.upright_state()
+    names |= set(sp.metrics(x, x))
+    return names - {"err", "drift"}
+
+
+def _model_class_names() -> set[str]:
+    out = set()
+    for pkg in MODELS:
+        module = getattr(ambient, pkg)
+        out |= {n for n in dir(module) if isinstance(getattr(module, n), type)}
+    return out
+
+
+METRICS = _model_metric_names()
+CLASSES = _model_class_names()
+MODEL_WORDS = re.compile(r"rigid[ _-]?bod|quadrotor|pendulum|\blee\b", re.IGNORECASE)
+
+
+def test_the_lists_read_from_the_models_are_not_empty():
+    # Guards the tests below against checking nothing.
+    assert {"err_R", "err_Omega", "err_x", "rotor_max"} <= METRICS
+    assert {"RigidBody", "Quadrotor", "LeeController", "TorqueRigidBody"} <= CLASSES
+    assert "ambient._core.system" in GENERIC and "ambient.plot" in GENERIC
+
+
+def _docstrings(tree: ast.AST) -> set[int]:
+    ids = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Module | ast.ClassDef | ast.FunctionDef | ast.AsyncFunctionDef):
+            body = node.body
+            if body and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant):
+                ids.add(id(body[0].value))
+    return ids
+
+
+@pytest.mark.parametrize("name", GENERIC)
+def test_generic_modules_name_no_model(name):
+    tree = ast.parse(MODULES[name].read_text())
+    docs = _docstrings(tree)
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom | ast.Import):
+            mods = [node.module or ""] if isinstance(node, ast.ImportFrom) else []
+            mods += [a.name for a in node.names]
+            for mod in mods:
+                parts = set(mod.split("."))
+                assert not parts & {*MODELS, "experiments", "cli", "models"}, (
+                    f"{name} imports {mod}"
+                )
+        if isinstance(node, ast.Name | ast.Attribute):
+            ident = node.id if isinstance(node, ast.Name) else node.attr
+            assert ident not in CLASSES and ident not in MODELS, f"{name} names {ident}"
+        if isinstance(node, ast.Constant) and isinstance(node.value, str) and id(node) not in docs:
+            text = node.value
+            found = {m for m in METRICS if re.search(rf"(?<![\w]){re.escape(m)}(?![\w])", text)}
+            assert not found, f"{name}: the string {text!r} names the metric(s) {found}"
+            assert not MODEL_WORDS.search(text), f"{name}: the string {text!r} names a model"
+
+
+# -- no import circle, namespaces included --------------------------------------------------
+def _imports(name: str, path: pathlib.Path) -> set[str]:
+    package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+    out: set[str] = set()
+    for node in ast.parse(path.read_text()).body:  # what importing the module runs
+        if isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")[: len(package.split(".")) - (node.level - 1)]
+                mod = ".".join(base + ([node.module] if node.module else []))
+            else:
+                mod = node.module or ""
+            if not mod.startswith("ambient"):
+                continue
+            if node.module is None or all(f"{mod}.{a.name}" in MODULES for a in node.names):
+                out |= {f"{mod}.{a.name}" for a in node.names if f"{mod}.{a.name}" in MODULES}
+            else:
+                out.add(mod)
+        elif isinstance(node, ast.Import):
+            out |= {a.name for a in node.names if a.name.startswith("ambient")}
+    return {m if m in MODULES else m.rpartition(".")[0] for m in out} - {name}
+
+
+def test_no_import_circle_anywhere():
+    graph = {name: _imports(name, path) for name, path in MODULES.items() if name != "ambient"}
+    cycles = []
+    state: dict[str, int] = {}
+
+    def visit(node, stack):
+        state[node] = 1
+        for nxt in sorted(graph.get(node, ())):
+            if nxt not in graph:
+                continue
+            if state.get(nxt) == 1:
+                cycles.append(stack[stack.index(nxt) :] + [nxt])
+            elif nxt not in state:
+                visit(nxt, stack + [nxt])
+        state[node] = 2
+
+    for node in sorted(graph):
+        if node not in state:
+            visit(node, [node])
+    assert cycles == []
+
+
+def test_the_circle_check_sees_a_circle():
+    # The checker above on a known circle: a -> b -> a.
+    fake = {"x.a": {"x.b"}, "x.b": {"x.a"}}
+    seen = []
+
+    def visit(node, stack, state):
+        state[node] = 1
+        for nxt in fake[node]:
+            if state.get(nxt) == 1:
+                seen.append(stack + [nxt])
+            elif nxt not in state:
+                visit(nxt, stack + [nxt], state)
+        state[node] = 2
+
+    visit("x.a", ["x.a"], {})
+    assert seen == [["x.a", "x.b", "x.a"]]
+
+
+# -- one import path per model ----------------------------------------------------------------
+def test_every_model_is_a_package_with_no_second_path():
+    for pkg in MODELS:
+        assert (ROOT / pkg / "__init__.py").is_file(), pkg
+        assert not (ROOT / f"{pkg}.py").exists(), f"ambient/{pkg}.py shadows the package"
+    assert not (ROOT / "models").exists()
+    with pytest.raises(ModuleNotFoundError):
+        importlib.import_module("ambient.models")
+
+
+def _public_namespaces() -> dict[str, types.ModuleType]:
+    out = {
+        "ambient": ambient,
+        "ambient.plot": ambient.plot,
+        "ambient.experiments": ambient.experiments,
+    }
+    for name in dir(ambient):
+        obj = getattr(ambient, name)
+        if isinstance(obj, types.ModuleType) and not name.startswith("_"):
+            out[f"ambient.{name}"] = obj
+    return out
+
+
+@pytest.mark.parametrize("pkg", MODELS)
+def test_a_models_names_are_exported_by_its_package_only(pkg):
+    module = getattr(ambient, pkg)
+    own = {
+        id(getattr(module, n)): n
+        for n in dir(module)
+        if not n.startswith("_")
+        and (inspect.isclass(getattr(module, n)) or inspect.isfunction(getattr(module, n)))
+    }
+    assert own
+    for n in own.values():
+        obj = getattr(module, n)
+        assert obj.__module__.startswith(f"ambient.{pkg}."), (n, obj.__module__)
+    for ns_name, ns in _public_namespaces().items():
+        if ns_name == f"ambient.{pkg}":
+            continue
+        again = {own[id(getattr(ns, n))] for n in dir(ns) if id(getattr(ns, n)) in own}
+        assert not again, f"{ns_name} re-exports {sorted(again)} of ambient.{pkg}"
+
+
+def _submodules() -> list[str]:
+    # ambient.__main__ runs the program on import: not a library module.
+    return [n for n in sorted(MODULES) if n != "ambient.__main__"]
+
+
+def test_every_submodule_of_the_package_imports():
+    # No stale module left behind by a move.
+    for name in _submodules():
+        importlib.import_module(name)
+
+
+# -- abstract or final ------------------------------------------------------------------------
+def _all_subclasses(cls):
+    for sub in cls.__subclasses__():
+        yield sub
+        yield from _all_subclasses(sub)
+
+
+def _concrete_members(cls) -> set[str]:
+    out = set()
+    for name, value in vars(cls).items():
+        if name.startswith("__") or not (callable(value) or isinstance(value, property)):
+            continue
+        fn = value.fget if isinstance(value, property) else value
+        if not getattr(fn, "__isabstractmethod__", False):
+            out.add(name)
+    return out
+
+
+@pytest.mark.parametrize("base", [ambient.AbstractSystem, ambient.AbstractManifold])
+def test_no_subclass_overrides_a_concrete_member(base):
+    for name in _submodules():
+        importlib.import_module(name)
+    subclasses = [c for c in _all_subclasses(base) if c.__module__.startswith("ambient")]
+    assert subclasses
+    offenders = []
+    for sub in subclasses:
+        for ancestor in sub.__mro__[1:]:
+            if not (isinstance(ancestor, type) and issubclass(ancestor, base)):
+                continue
+            overridden = _concrete_members(ancestor) & set(vars(sub))
+            offenders += [
+                f"{sub.__qualname__}.{n} overrides {ancestor.__qualname__}.{n}" for n in overridden
+            ]
+    assert offenders == []
