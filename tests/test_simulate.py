@@ -18,6 +18,7 @@ from scipy.linalg import expm
 from scipy.spatial.transform import Rotation
 
 import ambient as am
+import ambient.experiments
 
 matplotlib.use("Agg")
 
@@ -331,7 +332,8 @@ def test_plot_returns_a_figure_with_one_axis_per_metric(stabilization):
     import matplotlib.pyplot as plt
     from matplotlib.figure import Figure
 
-    fig = stabilization.plot(title="stabilization")
+    # The labels are the paper's (ambient.experiments); the generic plot names no metric.
+    fig = stabilization.plot(title="stabilization", labels=am.experiments.METRIC_LABELS)
     try:
         assert isinstance(fig, Figure)
         assert len(fig.axes) == 3
