@@ -15,7 +15,14 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._errors import ArgumentError, ArgumentTypeError, ShapeError
-from .._validate import as_real_array, check_finite, positive_int, positive_number, shape_str
+from .._validate import (
+    as_real_array,
+    check_bool,
+    check_finite,
+    positive_int,
+    positive_number,
+    shape_str,
+)
 from .solve import Integrator
 from .solvers import RK4
 
@@ -89,8 +96,6 @@ class SolveOptions:
             dt = float(positive_number("dt", dt, allow_none=True))
         elif isinstance(solver, RK4):
             raise ArgumentError("RK4 has no error estimate: give a fixed step dt=... to use it.")
-        if not isinstance(self.check_step, bool | np.bool_):
-            raise ArgumentTypeError(f"check_step must be True or False, got {self.check_step!r}.")
         tol = {"allow_zero": True, "allow_none": True}
         values = {
             "solver": solver,
@@ -100,7 +105,7 @@ class SolveOptions:
             "max_steps": positive_int("max_steps", self.max_steps),
             "manifold_tol": positive_number("manifold_tol", self.manifold_tol, **tol),
             "drift_tol": positive_number("drift_tol", self.drift_tol, **tol),
-            "check_step": bool(self.check_step),
+            "check_step": check_bool("check_step", self.check_step),
         }
         for name, value in values.items():
             object.__setattr__(self, name, value)

@@ -14,7 +14,7 @@ import jax
 from .._core.controller import AbstractController
 from .._core.system import AbstractSystem
 from .._errors import ArgumentTypeError, SimulationError
-from .._validate import describe
+from .._validate import check_bool, describe
 from .options import SolveOptions
 from .solve import Integrator, solve
 from .stability import check_initial_states
@@ -120,6 +120,7 @@ def simulate(
     keyword among them); [``SimulationError``][ambient.SimulationError].
     """
     check_modules(system, controller)
+    throw = check_bool("throw", throw)
     opts = SolveOptions.collect(options, solve_options)
     ts = opts.check_span(ts)
     x0 = system.check_state(x0, opts.manifold_tol)

@@ -15,12 +15,10 @@ from typing import ClassVar
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 from .._core.layout import StateLayout
 from .._core.manifold import AbstractManifold
-from .._errors import ArgumentError
-from .._validate import real_scalar
+from .._validate import positive_number
 from . import so3
 
 
@@ -81,7 +79,4 @@ class SO3Constraint(AbstractManifold):
 def check_gain(k_e) -> jax.Array:
     """``k_e`` as a 0-d array (so a new value reuses a compilation); an
     [``ArgumentError``][ambient.ArgumentError] unless it is a finite real number ``>= 0``."""
-    value = real_scalar("k_e", k_e, what="a finite number >= 0")
-    if not np.isfinite(value) or value < 0:
-        raise ArgumentError(f"k_e must be a finite number >= 0, got {k_e!r}.")
-    return jnp.asarray(value)
+    return jnp.asarray(positive_number("k_e", k_e, allow_zero=True, what="a finite number >= 0"))
