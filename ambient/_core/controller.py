@@ -3,6 +3,13 @@
 A controller may carry an internal state ``z`` (an integrator, say) of shape ``(p,)``,
 integrated alongside the plant: ``u = controller(t, x, z)``, ``dz/dt = state_rate(t, x, z)``.
 Static controllers have ``p = 0``.
+
+A sampled-data controller (a digital loop: sensors sampled at a fixed rate, an estimator
+updated at the samples, a zero-order hold) also states its
+[``sample_period``][ambient.AbstractController.sample_period] and a
+[``discrete_update``][ambient.AbstractController.discrete_update] of ``z``: the solve core
+applies it at ``ts[0] + k * period`` (``k = 0, 1, ...``) on a fixed step that divides the
+period. Continuous-time controllers keep the defaults (no period, no update).
 """
 
 from __future__ import annotations
@@ -32,6 +39,18 @@ class AbstractController(eqx.Module):
     @abc.abstractmethod
     def reference(self, t) -> tuple[jax.Array, jax.Array]:
         """The reference ``(x_ref(t), u_ref(t))`` that the controller stabilizes or tracks."""
+
+    def sample_period(self) -> float | None:
+        """The period of the discrete updates of ``z``, s (a static Python float), or
+        ``None`` (the default) for a continuous-time controller."""
+        return None
+
+    def discrete_update(self, t, x: jax.Array, z: jax.Array) -> jax.Array:
+        """The controller state just after the sample at time ``t`` (plant state ``x``,
+        state ``z`` just before), shape ``(p,)``. Called at ``ts[0] + k * period`` when
+        [``sample_period``][ambient.AbstractController.sample_period] is not ``None``;
+        the default keeps ``z``."""
+        return z
 
 
 class AbstractStaticController(AbstractController):

@@ -18,6 +18,7 @@ import jax.numpy as jnp
 from .._core.controller import AbstractController
 from .._core.system import AbstractSystem
 from . import scalarize as _scalarize
+from .sampled import SampledSolver, check_sampling
 from .status import SUCCESS, solver_code
 
 
@@ -83,9 +84,15 @@ def solve(
     ``scalarized`` runs the field through the scalarizing transform (``scalarize.py``: every
     small array held as scalars, the state a tuple of rows), the fast batch path; a field
     with a primitive the transform lacks runs the standard path instead, with one warning per
-    reason.
+    reason. A sampled-data controller (one with a
+    [``sample_period``][ambient.AbstractController.sample_period]) always runs the standard
+    path, with its discrete updates applied at the sample times (``sampled.py``).
+
+    **Raises:** [``ArgumentError``][ambient.ArgumentError] for a sampled controller without a
+    fixed step that divides its period.
     """
-    if scalarized:
+    check_sampling(controller, integrator.stepsize_controller, integrator.dt0)
+    if scalarized and controller.sample_period() is None:
         try:
             return _integrate(system, controller, x0, ts, integrator, True)
         except _scalarize.Unsupported as e:
@@ -96,7 +103,13 @@ def solve(
 def _integrate(system, controller, x0, ts, integrator: Integrator, scalarized: bool):
     n = x0.shape[0]
     field = closed_loop_field(system, controller)
-    y0 = jnp.concatenate([x0, controller.init_state()])
+    z0 = controller.init_state()
+    solver = integrator.solver
+    period = controller.sample_period()
+    if period is not None:  # the sample at ts[0] acts on the initial state
+        z0 = controller.discrete_update(ts[0], x0, z0)
+        solver = SampledSolver(solver, controller, ts[0], n, period)
+    y0 = jnp.concatenate([x0, z0])
     y_init: Any
     if scalarized:  # raises Unsupported before anything is solved
         term, y_init, stack = _scalarize.scalarized_term(field, y0, ts.dtype)
@@ -105,7 +118,7 @@ def _integrate(system, controller, x0, ts, integrator: Integrator, scalarized: b
     adjoint = integrator.adjoint
     sol = diffrax.diffeqsolve(
         term,
-        integrator.solver,
+        solver,
         t0=ts[0],
         t1=ts[-1],
         dt0=integrator.dt0,

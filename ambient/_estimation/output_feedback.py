@@ -1,0 +1,267 @@
+"""Output feedback: a plant's controller closed on an estimator's estimate, as one sampled-data
+controller of the contract.
+
+[``OutputFeedback``][ambient.estimation.OutputFeedback] composes a controller (written for the
+full state), an attitude estimator and the sensors that feed it. Every sample period it reads
+the plant state through the plant's layout, draws the gyro and direction samples, steps the
+estimator (propagate with the previous gyro sample, correct with the current directions) and
+holds the input ``u_k = controller(t_k, x_hat_k, z_c)`` until the next sample (zero-order
+hold). The closed loop's state is the plant's ``x`` and the controller state ``z``, which
+holds the estimator's state, the last gyro sample, ``x_hat``, ``u`` and the inner
+controller's own state. Since it is an
+[``AbstractController``][ambient.AbstractController], [``ambient.simulate``][],
+[``ambient.simulate_batch``][], the report and [``ambient.tune``][] take it unchanged; the
+solve core applies the samples on a fixed step that divides the period.
+
+The noise of a trajectory is drawn from its own key, ``key`` folded with the bits of the
+initial state ``x(ts[0])`` (kept in ``z``); sample ``k`` uses ``fold_in(row_key, k)``. So every
+row of a batch (or of a Monte-Carlo cost) has independent noise, and a row re-run alone with
+the same initial state draws the same noise: the same trajectory.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.flatten_util import ravel_pytree
+
+from .._core.controller import AbstractController
+from .._core.layout import StateLayout
+from .._core.system import AbstractSystem
+from .._errors import ArgumentError, ArgumentTypeError, SampleRateError
+from .._validate import describe, positive_number
+from ..manifolds import so3
+from .base import DEFAULT_P0_STD, AbstractAttitudeEstimator, EstimatorState
+from .sensors import SensorModel, check_initial_estimate, direction_samples
+
+
+def _key_data(key) -> jax.Array:
+    if isinstance(key, int):
+        key = jax.random.PRNGKey(key)
+    key = jnp.asarray(key)
+    if jnp.issubdtype(key.dtype, jax.dtypes.prng_key):
+        key = jax.random.key_data(key)
+    if key.shape != (2,) or key.dtype != jnp.uint32:
+        raise ArgumentTypeError(
+            f"key must be an int seed or a jax.random.PRNGKey (uint32, shape (2,)), got "
+            f"{describe(key)}."
+        )
+    return key
+
+
+class OutputFeedback(AbstractController):
+    """``controller`` closed on ``estimator``'s estimate from ``sensors`` sampled every
+    ``sensors.dt`` (module docstring).
+
+    ``x_hat`` is the sampled plant state with its rotation component replaced by the estimate
+    ``R_hat`` and its angular-velocity component by the bias-corrected gyro sample
+    ``omega_m - b_hat`` (the estimators give no rate estimate; the gyro is the rate sensor).
+    Other components of the state are passed through as sampled. With ``estimator=None``,
+    ``x_hat`` is the exact sampled state: the full-state loop with the same sampling and hold.
+
+    **Arguments:**
+
+    - ``system``: the plant ([``AbstractSystem``][ambient.AbstractSystem]); only its layout
+      and input size are read.
+    - ``controller``: any [``AbstractController``][ambient.AbstractController] written for
+      the full state.
+    - ``estimator``: an
+      [``AbstractAttitudeEstimator``][ambient.estimation.AbstractAttitudeEstimator] built for
+      sensors of the same period, or ``None``.
+    - ``sensors``: the [``SensorModel``][ambient.estimation.SensorModel] the samples are drawn
+      from (bias ``"zero"`` or ``"constant"``).
+    - ``key``: an int seed or a PRNG key; a trajectory's noise key is ``key`` folded with the
+      bits of its initial state, and sample ``k`` draws from ``fold_in(row_key, k)``.
+    - ``rate``: the sample rate in Hz, default ``1 / sensors.dt``; it must equal it.
+    - ``initial_error_std``: the initial estimate is ``R(0) exp(initial_error_std N(0, I))``
+      (rad, default 10 degrees as in the benchmark; ``0``: a perfect initial estimate).
+    - ``P0``: the filters' initial covariance in the body-frame error, shape ``(3, 3)``
+      (default ``(10 deg)^2 I``).
+    - ``rotation``, ``angular_velocity``: the names of those components in
+      ``system.layout`` (default ``"R"`` and ``"Omega"``).
+
+    **Raises:** [``ArgumentTypeError``][ambient.ArgumentTypeError] for a wrong kind of
+    argument or a layout without those components; [``SampleRateError``][ambient.SampleRateError]
+    when ``rate``, ``sensors.dt`` and the estimator's period differ;
+    [``ArgumentError``][ambient.ArgumentError] for a random-walk bias or a negative
+    ``initial_error_std``; [``CovarianceError``][ambient.CovarianceError] for a ``P0`` that
+    is not SPD.
+    """
+
+    controller: AbstractController
+    estimator: AbstractAttitudeEstimator | None
+    sensors: SensorModel
+    key: jax.Array
+    P0: jax.Array
+    initial_error_std: float = eqx.field(static=True)
+    layout: StateLayout = eqx.field(static=True)
+    input_dim: int = eqx.field(static=True)
+    rotation: str = eqx.field(static=True)
+    angular_velocity: str = eqx.field(static=True)
+
+    def __init__(
+        self,
+        system: AbstractSystem,
+        controller: AbstractController,
+        estimator: AbstractAttitudeEstimator | None,
+        sensors: SensorModel,
+        *,
+        key=0,
+        rate: float | None = None,
+        initial_error_std: float = DEFAULT_P0_STD,
+        P0=None,
+        rotation: str = "R",
+        angular_velocity: str = "Omega",
+    ):
+        for obj, kind, name in (
+            (system, AbstractSystem, "system"),
+            (controller, AbstractController, "controller"),
+            (sensors, SensorModel, "sensors"),
+        ):
+            if not isinstance(obj, kind):
+                raise ArgumentTypeError(
+                    f"{name} must be an ambient {kind.__name__}, got {describe(obj)}."
+                )
+        if estimator is not None and not isinstance(estimator, AbstractAttitudeEstimator):
+            raise ArgumentTypeError(
+                "estimator must be an ambient.estimation estimator (AmbientEKF, "
+                f"AmbientObserver, MEKF, Mahony) or None, got {describe(estimator)}."
+            )
+        layout = system.layout
+        for name, size in ((rotation, 9), (angular_velocity, 3)):
+            if name not in layout.names or layout.component(name).size != size:
+                raise ArgumentTypeError(
+                    f"output feedback reads a rotation {rotation!r} (3, 3) and an angular "
+                    f"velocity {angular_velocity!r} (3,) from the plant's state, but "
+                    f"{layout.describe()} Name them with rotation=..., angular_velocity=..."
+                )
+        if rate is not None:
+            rate = positive_number("rate", rate)
+            if not np.isclose(1.0 / rate, sensors.dt, rtol=1e-12, atol=0.0):
+                raise SampleRateError(
+                    f"rate = {rate!r} Hz but the sensors are sampled every {sensors.dt!r} s; "
+                    f"build them with SensorModel(..., dt={1.0 / rate!r}) or drop rate=."
+                )
+        if estimator is not None and not np.isclose(
+            estimator.sensors.dt, sensors.dt, rtol=1e-12, atol=0.0
+        ):
+            raise SampleRateError(
+                f"the estimator was built for dt = {estimator.sensors.dt!r} s but the sensors "
+                f"are sampled every {sensors.dt!r} s; build both with the same dt."
+            )
+        if sensors.bias == "random_walk":
+            raise ArgumentError(
+                "output feedback draws a 'zero' or 'constant' gyro bias; a random-walk bias "
+                "is not supported in the loop yet (use bias='constant')."
+            )
+        P0 = DEFAULT_P0_STD**2 * jnp.eye(3) if P0 is None else check_initial_estimate(
+            jnp.eye(3), P0
+        )[1]  # fmt: skip
+        self.controller, self.estimator, self.sensors = controller, estimator, sensors
+        self.key, self.P0 = _key_data(key), jnp.asarray(P0, dtype=jnp.float64)
+        self.initial_error_std = float(
+            positive_number("initial_error_std", initial_error_std, allow_zero=True)
+        )
+        self.layout, self.input_dim = layout, int(system.input_dim)
+        self.rotation, self.angular_velocity = rotation, angular_velocity
+
+    # -- per-trajectory keys ---------------------------------------------------------------
+    def with_key(self, key) -> OutputFeedback:
+        """The same loop with another noise key (an int seed or a PRNG key)."""
+        return eqx.tree_at(lambda c: c.key, self, _key_data(key))
+
+    # -- the controller state ----------------------------------------------------------------
+    def _template(self) -> EstimatorState:
+        if self.estimator is None:
+            return EstimatorState(jnp.eye(3), jnp.zeros(3), jnp.zeros((0, 0)))
+        return self.estimator.init(jnp.eye(3), self.P0)
+
+    def _sizes(self) -> tuple[int, int, int, int]:
+        e = ravel_pytree(self._template())[0].shape[0]
+        return e, self.layout.size, self.input_dim, self.controller.init_state().shape[0]
+
+    def _split(self, z):
+        e, n, m, _ = self._sizes()
+        cuts = np.cumsum([1, 2, e, 3, n, m])
+        k, key, est, gyro, xhat, u, zc = jnp.split(z, cuts)
+        return k[0], key, est, gyro, xhat, u, zc
+
+    def init_state(self) -> jax.Array:
+        """Placeholders (sample count 0); the sample at ``ts[0]`` fills them."""
+        e, n, m, _ = self._sizes()
+        est = ravel_pytree(self._template())[0]
+        return jnp.concatenate(
+            [jnp.zeros(3), est, jnp.zeros(3 + n + m), self.controller.init_state()]
+        )
+
+    def sample_period(self) -> float:
+        return self.sensors.dt
+
+    def estimate(self, z) -> EstimatorState:
+        """The estimator's state held in the controller state ``z`` (shape ``(p,)``)."""
+        est = self._split(z)[2]
+        return ravel_pytree(self._template())[1](est)
+
+    def state_estimate(self, z) -> jax.Array:
+        """``x_hat``, the state the inner controller sees, shape ``(n,)``."""
+        return self._split(z)[4]
+
+    def row_key(self, x0) -> jax.Array:
+        """The noise key of the trajectory from ``x0`` (shape ``(n,)``): ``key`` folded with
+        each 32-bit word of ``x0``, as key data (uint32, shape ``(2,)``)."""
+        words = jax.lax.bitcast_convert_type(jnp.asarray(x0, jnp.float64), jnp.uint32)
+        key = jax.lax.fori_loop(
+            0,
+            words.size,
+            lambda i, k: jax.random.fold_in(k, words.reshape(-1)[i]),
+            jax.random.wrap_key_data(self.key),
+        )
+        return jax.random.key_data(key)
+
+    def discrete_update(self, t, x, z):
+        k, key, est_flat, gyro_prev, _, _, zc = self._split(z)
+        unravel = ravel_pytree(self._template())[1]
+        s = self.sensors
+        parts = self.layout.unpack(x)
+        R, Omega = parts[self.rotation], parts[self.angular_velocity]
+        # uint32 words are exact in float64, so the row key travels in z
+        key = jax.lax.cond(
+            k == 0, lambda: self.row_key(x), lambda: jax.lax.stop_gradient(key).astype(jnp.uint32)
+        )
+        k_bias, k_noise, k_init = jax.random.split(jax.random.wrap_key_data(key), 3)
+        bias = s.bias_std * jax.random.normal(k_bias, (3,)) if s.bias == "constant" else 0.0
+        k_gyro, k_dir = jax.random.split(jax.random.fold_in(k_noise, k.astype(jnp.int32)))
+        gyro = Omega + bias + s.gyro_std * jax.random.normal(k_gyro, (3,))
+        if self.estimator is None:
+            x_hat = x
+        else:
+            est_r = self.estimator
+            directions = direction_samples(k_dir, R[None], s)[0]
+
+            def first():
+                dtheta = self.initial_error_std * jax.random.normal(k_init, (3,))
+                return est_r.init(R @ so3.exp(dtheta), self.P0)
+
+            def later():
+                return est_r.step(unravel(est_flat), gyro_prev, directions)
+
+            est = jax.lax.cond(k == 0, first, later)
+            est_flat = ravel_pytree(est)[0]
+            x_hat = x.at[self.layout.slice(self.rotation)].set(est.R.reshape(9))
+            x_hat = x_hat.at[self.layout.slice(self.angular_velocity)].set(gyro - est.b)
+        u = self.controller(t, x_hat, zc)
+        key_f = key.astype(jnp.float64)
+        return jnp.concatenate([(k + 1)[None], key_f, est_flat, gyro, x_hat, u, zc])
+
+    def __call__(self, t, x, z):
+        return self._split(z)[5]
+
+    def state_rate(self, t, x, z):
+        xhat, zc = self._split(z)[4], self._split(z)[6]
+        held = jnp.zeros(z.shape[0] - zc.shape[0])
+        return jnp.concatenate([held, self.controller.state_rate(t, xhat, zc)])
+
+    def reference(self, t):
+        return self.controller.reference(t)

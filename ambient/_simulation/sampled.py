@@ -1,0 +1,96 @@
+"""Sampled-data controllers in the solve core: a diffrax solver that applies a controller's
+[``discrete_update``][ambient.AbstractController.discrete_update] at its sample times.
+
+A controller with a [``sample_period``][ambient.AbstractController.sample_period] is integrated
+on a fixed step that divides the period. At the start of every step that begins on a sample
+time ``t_k = ts[0] + k * period`` (``k >= 1``; the sample at ``ts[0]`` is applied to the
+initial state), the controller state is replaced by ``discrete_update(t_k, x, z)`` and the
+wrapped solver is told that the state jumped (so a carried derivative is recomputed). The
+jump sits inside diffrax's loop, so the number of samples need not be known when tracing,
+and ``jax.vmap``, reverse-mode gradients and ``SaveAt(ts)`` work unchanged. A save at a
+sample time records the controller state held up to it (the left limit); the plant state is
+continuous there.
+"""
+
+from __future__ import annotations
+
+import math
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from .._core.controller import AbstractController
+from .._errors import ArgumentError
+from .._validate import is_concrete
+
+# A step start counts as a sample time within this fraction of the period (fixed steps
+# accumulate rounding of order 1e-16 per step).
+_SAMPLE_TOL = 1e-6
+
+
+def check_sampling(controller: AbstractController, stepsize_controller, dt0) -> None:
+    """Raise [``ArgumentError``][ambient.ArgumentError] unless a sampled ``controller`` runs
+    on a fixed step that divides its period (checked when ``dt0`` is concrete)."""
+    period = controller.sample_period()
+    if period is None:
+        return
+    if not isinstance(stepsize_controller, diffrax.ConstantStepSize) or dt0 is None:
+        raise ArgumentError(
+            f"the controller is sampled every {period!r} s, so the closed loop needs a fixed "
+            f"step that divides the period: give dt={period!r} (or {period!r}/m) instead of "
+            "adaptive steps."
+        )
+    if is_concrete(dt0):
+        ratio = period / float(dt0)
+        if ratio < 1 - 1e-9 or abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio):
+            raise ArgumentError(
+                f"dt = {float(dt0)!r} does not divide the controller's sample period "
+                f"{period!r} s ({ratio:.6g} steps per sample); take dt = {period!r}/m for an "
+                f"integer m, e.g. dt={period / max(1, math.ceil(ratio - 1e-9))!r}."
+            )
+
+
+class SampledSolver(diffrax.AbstractSolver):
+    """``solver`` with ``controller.discrete_update`` applied at the start of each step that
+    begins on a sample time ``t_origin + k * period``, ``k >= 1`` (module docstring). The
+    state is ``y = (x, z)`` with ``x`` the first ``n`` entries."""
+
+    solver: diffrax.AbstractSolver
+    controller: AbstractController
+    t_origin: jax.Array
+    n: int = eqx.field(static=True)
+    period: float = eqx.field(static=True)
+
+    @property
+    def term_structure(self):
+        return self.solver.term_structure
+
+    @property
+    def interpolation_cls(self):  # type: ignore[override]
+        return self.solver.interpolation_cls
+
+    def order(self, terms):
+        return self.solver.order(terms)
+
+    def strong_order(self, terms):
+        return self.solver.strong_order(terms)
+
+    def error_order(self, terms):
+        return self.solver.error_order(terms)
+
+    def init(self, terms, t0, t1, y0, args):
+        return self.solver.init(terms, t0, t1, y0, args)
+
+    def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
+        s = (t0 - self.t_origin) / self.period
+        k = jnp.round(s)
+        hit = (k >= 1) & (jnp.abs(s - k) < _SAMPLE_TOL)
+        x, z = y0[: self.n], y0[self.n :]
+        z = jax.lax.cond(hit, lambda: self.controller.discrete_update(t0, x, z), lambda: z)
+        y0 = jnp.concatenate([x, z])
+        return self.solver.step(terms, t0, t1, y0, args, solver_state, made_jump | hit)
+
+    def func(self, terms, t0, y0, args):
+        return self.solver.func(terms, t0, y0, args)
