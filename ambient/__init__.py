@@ -5,9 +5,10 @@ float64 is enabled on import.
 
 The root holds the generic API, in the order of the data path: model contract -> modified
 system -> linearization -> design -> controllers -> simulation -> batch -> report. Each model
-lives in its own namespace ([``ambient.rigid_body``][], [``ambient.spherical_pendulum``][],
-[``ambient.quadrotor``][]), and each manifold in its own module ([``ambient.so3``][],
-[``ambient.sphere``][]).
+is a package of its own and is imported from there only ([``ambient.rigid_body``][],
+[``ambient.spherical_pendulum``][], [``ambient.quadrotor``][]), and each manifold has its own
+module ([``ambient.so3``][], [``ambient.sphere``][]). The studies that ``ambient reproduce``
+runs are [``ambient.experiments``][] (imported on demand: ``from ambient import experiments``).
 """
 
 from . import _config  # noqa: F401  (enables float64 before anything else runs)

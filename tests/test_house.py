@@ -256,3 +256,27 @@ def test_no_subclass_overrides_a_concrete_member(base):
                 f"{sub.__qualname__}.{n} overrides {ancestor.__qualname__}.{n}" for n in overridden
             ]
     assert offenders == []
+
+
+# -- private names stay in their module -------------------------------------------------------
+def test_no_private_name_is_imported_across_modules():
+    # A private module (ambient._cache) may be imported; a private name inside one may not.
+    offenders = []
+    for path in [*ROOT.rglob("*.py"), *ROOT.parent.joinpath("tests").rglob("*.py")]:
+        name = _module_name(path) if ROOT in path.parents else path.stem
+        package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+        for node in ast.walk(ast.parse(path.read_text())):
+            if not isinstance(node, ast.ImportFrom):
+                continue
+            if node.level:
+                base = package.split(".")[: len(package.split(".")) - (node.level - 1)]
+                mod = ".".join(base + ([node.module] if node.module else []))
+            else:
+                mod = node.module or ""
+            if not mod.startswith("ambient"):
+                continue
+            for alias in node.names:
+                private = alias.name.startswith("_") and not alias.name.startswith("__")
+                if private and f"{mod}.{alias.name}" not in MODULES:
+                    offenders.append(f"{path.relative_to(ROOT.parent)}: {mod}.{alias.name}")
+    assert offenders == []

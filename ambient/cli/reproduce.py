@@ -1,8 +1,8 @@
 """``ambient reproduce``: the paper's figures (and the drift comparison) as PNG and CSV files;
 ``quadrotor`` and ``quadrotor-montecarlo`` compare Lee's controller with the ambient designs.
 
-The experiments themselves are [``ambient.rigid_body``][]'s ``*_setup`` functions and
-[``ambient.quadrotor``][]'s ``run_case`` and ``monte_carlo_comparison``.
+The experiments themselves are [``ambient.experiments``][]: the ``*_setup`` functions,
+``run_case`` and ``monte_carlo_comparison``; this module writes their files.
 """
 
 from __future__ import annotations

@@ -2,7 +2,8 @@
 
 The paper's Fig. 1 and Fig. 2 and the drift comparison on the rigid body; Lee 2010's two
 quadrotor cases, flown by Lee's controller and by the ambient designs; and the quadrotor
-Monte-Carlo comparison from uniform attitudes. Each ``*_setup`` returns
+Monte-Carlo comparison from uniform attitudes; [``run_sweep``][ambient.experiments.run_sweep],
+the rigid-body sweep of ``ambient sweep``; and the plots of these. Each ``*_setup`` returns
 ``(system, controller, x0, ts)`` so the exact experiment can be rerun or varied. The pinned
 constants of a study (save grids, step sizes, thresholds) live here, not in the model
 namespaces.
