@@ -240,7 +240,9 @@ def _concrete_members(cls) -> set[str]:
     return out
 
 
-@pytest.mark.parametrize("base", [ambient.AbstractSystem, ambient.AbstractManifold])
+@pytest.mark.parametrize(
+    "base", [ambient.AbstractSystem, ambient.AbstractManifold, ambient.AbstractController]
+)
 def test_no_subclass_overrides_a_concrete_member(base):
     for name in _submodules():
         importlib.import_module(name)

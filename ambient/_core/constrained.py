@@ -112,8 +112,6 @@ class ConstrainedSystem(AbstractSystem):
                 )
         n = positive_int("state_dim", state_dim)
         m = positive_int("input_dim", input_dim, least=0)
-        if n < 1 or m < 0:
-            raise ShapeError(f"state_dim must be >= 1 and input_dim >= 0, got {n} and {m}.")
         xs = jax.ShapeDtypeStruct((n,), jnp.float64)
         us = jax.ShapeDtypeStruct((m,), jnp.float64)
         out = _output_shape("dynamics X(x, u)", dynamics, xs, us)

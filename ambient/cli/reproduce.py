@@ -190,7 +190,9 @@ def reproduce_quadrotor_monte_carlo(out: Path, *, n: int = 500, seed: int = 0) -
     ``.png``."""
     from .. import plot
     from ..experiments.montecarlo import (
+        ATTITUDE,
         CONTROLLER_LABELS,
+        PEAK_ROTOR,
         markdown_table,
         monte_carlo_comparison,
     )
@@ -218,12 +220,12 @@ def reproduce_quadrotor_monte_carlo(out: Path, *, n: int = 500, seed: int = 0) -
     per_run: dict[str, Any] = {}
     for (scenario, name), res in mc.results.items():
         key = f"{scenario}/{name}"
-        per_run[f"{key}/initial_angle"] = res.initial_distances["R"]
+        per_run[f"{key}/initial_angle"] = res.initial_distances[ATTITUDE]
         per_run[f"{key}/status"] = res.status
         per_run[f"{key}/t_recovered"] = res.t_converged
         per_run[f"{key}/final_err_x"] = res.final_metrics["err_x"]
         per_run[f"{key}/final_drift"] = res.final_metrics["drift"]
-        per_run[f"{key}/peak_rotor"] = res.peak_input_metrics["rotor_max"]
+        per_run[f"{key}/peak_rotor"] = res.peak_input_metrics[PEAK_ROTOR]
     npz = out / "quadrotor_montecarlo.npz"
     np.savez_compressed(npz, allow_pickle=False, **per_run)
     fig = plot_quadrotor_monte_carlo(

@@ -49,6 +49,9 @@ ANGLE_BINS = np.arange(0.0, 181.0, 30.0)
 CONTROLLERS = ("lee", "lqr", "tvlqr")
 CONTROLLER_LABELS = {"lee": "Lee", "lqr": "ambient LQR", "tvlqr": "ambient TV-LQR"}
 SCENARIOS = ("nominal", "rotor_limits", "mismatch", "k_e=0")
+#: The layout component whose initial distance is the initial attitude angle, and the input
+#: metric whose peak is the peak commanded rotor thrust (both the quadrotor's).
+ATTITUDE, PEAK_ROTOR = "R", "rotor_max"
 
 
 def sample_initial_states(key, n: int, *, rate_radius: float = RATE_RADIUS) -> np.ndarray:
@@ -149,7 +152,7 @@ def summarize(scenario: str, controller: str, result: BatchResult) -> MonteCarlo
     k = int(result.converged.sum())
     alive = ~result.diverged
     t_med, t_lo, t_hi = median_interval(result.t_converged[result.converged])
-    peak = result.peak_input_metrics["rotor_max"][alive]
+    peak = result.peak_input_metrics[PEAK_ROTOR][alive]
     p_med, p_lo, p_hi = median_interval(peak)
     neg = result.peak_input_metrics["rotor_below_zero"]
     drift = result.final_metrics["drift"][alive]
@@ -172,7 +175,7 @@ def summarize(scenario: str, controller: str, result: BatchResult) -> MonteCarlo
 def recovered_by_angle(result: BatchResult, bins=ANGLE_BINS) -> np.ndarray:
     """Per initial-angle bin (degrees, edges ``bins``): ``(n, recovered fraction, low,
     high)``, shape ``(len(bins) - 1, 4)``."""
-    angle = np.degrees(result.initial_distances["R"])
+    angle = np.degrees(result.initial_distances[ATTITUDE])
     idx = np.clip(np.digitize(angle, bins) - 1, 0, len(bins) - 2)
     out = np.full((len(bins) - 1, 4), np.nan)
     for b in range(len(bins) - 1):

@@ -6,6 +6,8 @@ from __future__ import annotations
 import matplotlib.pyplot as plt
 import numpy as np
 
+from .montecarlo import ATTITUDE, PEAK_ROTOR
+
 
 def plot_drift_comparison(runs, *, dt: float | None = None):
     """Drift ``||R^T R - I||`` against time for several constraint gains.
@@ -131,11 +133,11 @@ def plot_quadrotor_monte_carlo(mc, *, labels=None, title: str | None = None):
                 mids, table[:, 1], width=width, yerr=err, color=colors[name], capsize=2,
                 label=labels.get(name, name),
             )  # fmt: skip
-            angle = np.degrees(np.asarray(res.initial_distances["R"]))
+            angle = np.degrees(np.asarray(res.initial_distances[ATTITUDE]))
             ok = res.converged
             style = dict(ls="", marker=markers[name], ms=2.5, mfc="none", color=colors[name])
             axes[1, col].plot(angle[ok], res.t_converged[ok], **style)
-            peak = np.asarray(res.peak_input_metrics["rotor_max"])
+            peak = np.asarray(res.peak_input_metrics[PEAK_ROTOR])
             # Diverged runs are left out: their peak is wherever the blow-up was caught.
             fin = np.isfinite(peak) & (peak > 0) & ~res.diverged
             axes[2, col].semilogy(angle[fin], peak[fin], **style)
