@@ -8,9 +8,62 @@ from __future__ import annotations
 
 import os
 from collections import deque
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
+from typing import TYPE_CHECKING
+
+import numpy as np
+from tqdm.auto import tqdm
 
 from .chunk import solve_chunk
+
+if TYPE_CHECKING:
+    from .plan import Plan
+    from .store import Store
+
+
+def run_plan(
+    plan: Plan,
+    chunks: dict[int, dict[str, np.ndarray]],
+    store: Store | None,
+    *,
+    client=None,
+    progress: bool | None = None,
+    on_chunk: Callable[[int, int], None] | None = None,
+) -> None:
+    """Compute every chunk of ``plan`` not yet in ``chunks`` (locally, or on the Dask
+    ``client``), adding each to ``chunks`` and writing it through ``store`` as it finishes,
+    then calling ``on_chunk(i, n_chunks)``; a progress bar over chunks unless ``progress`` is
+    ``False`` (``None``: only after 3 seconds)."""
+    n_chunks = plan.n_chunks
+    todo = [i for i in range(n_chunks) if i not in chunks]
+
+    def finish(i, out):
+        lo, hi = plan.bounds(i)
+        out = {key: v[: hi - lo] for key, v in out.items()}
+        if store is not None:
+            store.write_chunk(i, out, (lo, hi))
+        chunks[i] = out
+        bar.update(1)
+        if on_chunk is not None:
+            on_chunk(i, n_chunks)
+
+    bar = tqdm(
+        total=n_chunks,
+        initial=n_chunks - len(todo),
+        unit="chunk",
+        desc="sweep",
+        disable=progress is False,
+        delay=0.0 if progress else 3.0,
+    )
+    specs = [plan.chunk_spec(i) for i in todo]
+    try:
+        if client is None:
+            run_local(specs, todo, plan.block, finish)
+        else:
+            run_dask(client, specs, todo, plan.block, finish)
+    finally:
+        bar.close()
 
 
 def run_local(specs, todo, padded, finish):

@@ -51,6 +51,23 @@ FINGERPRINT_SCOPE = (
 )
 
 
+def open_store(directory, params: dict, notes: list[str], *, stacklevel: int = 2) -> Store:
+    """The locked ``Store`` of a sweep in ``directory``, after an
+    [``AmbientWarning``][ambient.AmbientWarning] listing what the resume fingerprint cannot
+    see (``notes``), if anything (``stacklevel`` as for ``warnings.warn``, from the caller)."""
+    if notes:
+        warnings.warn(
+            "The resume fingerprint of this sweep cannot see into "
+            + "; ".join(notes[:5])
+            + (f"; and {len(notes) - 5} more" if len(notes) > 5 else "")
+            + ". A change there between runs will not be noticed: give those values "
+            "as metadata= (they are listed in the manifest's not_fingerprinted).",
+            AmbientWarning,
+            stacklevel=stacklevel + 1,
+        )
+    return Store(Path(directory), params, notes=notes)
+
+
 class Store:
     """A sweep directory, locked for the lifetime of this object (call ``close``).
 
@@ -180,7 +197,7 @@ class _Lock:
                         f"{path.parent} is in use by another sweep (pid {holder}); waiting "
                         "for it to finish, then resuming from its chunks.",
                         AmbientWarning,
-                        stacklevel=4,
+                        stacklevel=5,
                     )
                     warned = True
                 fcntl.flock(fd, fcntl.LOCK_EX)
