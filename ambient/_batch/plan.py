@@ -25,13 +25,16 @@ from .._simulation.scalarize import multi_output_fusion_enabled
 from .._simulation.stability import check_initial_states
 from .._validate import (
     as_real_array,
+    check_bool,
     check_finite,
+    check_optional_bool,
     describe,
     positive_int,
     positive_number,
     shape_str,
 )
 from .chunk import BatchSpec, stack_modules
+from .executors import check_client
 from .result import BatchResult
 from .states import SampledStates
 from .store import digest, fingerprint
@@ -166,7 +169,7 @@ def plan_sweep(
             )
     size = int(min(positive_int("chunk_size", chunk_size), n))
     threshold = positive_number("threshold", threshold)
-    history = _flag("history", history)
+    history = check_bool("history", history)
     names = list(first_system.metrics(states.first, first_controller.reference(ts[0])[0]))
     converge_on = _metric_names(converge_on, names)
     _check_size(n, size, -(-n // size), first_system, len(names), ts.shape[0], history)
@@ -190,19 +193,13 @@ def plan_sweep(
     return plan
 
 
-def check_callbacks(on_chunk: Callable | None, progress) -> None:
-    """``on_chunk`` callable or ``None``, ``progress`` ``True``, ``False`` or ``None``."""
+def check_callbacks(on_chunk: Callable | None, progress, client) -> None:
+    """``on_chunk`` callable or ``None``, ``progress`` ``True``, ``False`` or ``None``, and
+    ``client`` ``None``, an address or a Dask client (``check_client``)."""
+    check_optional_bool("progress", progress)
+    check_client(client)
     if on_chunk is not None and not callable(on_chunk):
         raise ArgumentTypeError(f"on_chunk must be callable or None, got {describe(on_chunk)}.")
-    if progress is not None:
-        _flag("progress", progress, "or None")
-
-
-def _flag(name: str, value, alternatives: str = "") -> bool:
-    if not isinstance(value, bool | np.bool_):
-        alt = f" {alternatives}" if alternatives else ""
-        raise ArgumentTypeError(f"{name} must be True or False{alt}, got {describe(value)}.")
-    return bool(value)
 
 
 def _use_fast(fast: bool | None, opts: SolveOptions) -> bool:
@@ -210,7 +207,7 @@ def _use_fast(fast: bool | None, opts: SolveOptions) -> bool:
     # about as quickly as the standard one; without it, compilation takes about twice as long.
     if fast is None:
         return opts.dt is not None and multi_output_fusion_enabled()
-    return _flag("fast", fast, "or None")
+    return bool(check_optional_bool("fast", fast))
 
 
 def _primary(system: AbstractSystem) -> tuple[str, str] | None:

@@ -18,7 +18,7 @@ import numpy as np
 
 from .._core.controller import AbstractController
 from .._core.system import AbstractSystem
-from .._errors import SweepFileError
+from .._errors import SweepFileError, SweepNotFoundError
 from .._simulation.options import SolveOptions
 from .executors import run_plan
 from .plan import check_callbacks, plan_sweep
@@ -113,7 +113,7 @@ def simulate_batch(
     [``SweepMismatchError``][ambient.SweepMismatchError] when ``directory`` holds a different
     sweep; [``SweepFileError``][ambient.SweepFileError] when its manifest cannot be read.
     """
-    check_callbacks(on_chunk, progress)
+    check_callbacks(on_chunk, progress, client)
     opts = SolveOptions.collect(options, solve_options)
     ts = opts.check_span(ts)
     plan = plan_sweep(system, controller, x0s, ts, opts, threshold=threshold,
@@ -137,14 +137,15 @@ def load_batch(directory: str | os.PathLike) -> BatchResult:
 
     Every chunk is checked against the row range and SHA-256 that the manifest records.
 
-    **Raises:** ``FileNotFoundError`` when the manifest or a chunk is missing;
+    **Raises:** [``SweepNotFoundError``][ambient.SweepNotFoundError] (also a
+    ``FileNotFoundError``) when the manifest or a chunk is missing;
     [``SweepFileError``][ambient.SweepFileError] naming the file when the manifest cannot be read
     or a chunk fails its checks.
     """
     directory = Path(directory)
     path = directory / MANIFEST
     if not path.exists():
-        raise FileNotFoundError(f"No sweep manifest {path}.")
+        raise SweepNotFoundError(f"No sweep manifest {path}.")
     params = read_manifest(path)["params"]
     try:
         n_chunks = -(-int(params["n_trajectories"]) // int(params["chunk_size"]))
@@ -157,7 +158,7 @@ def load_batch(directory: str | os.PathLike) -> BatchResult:
     chunks = load_chunks(directory, n_chunks)
     missing = [i for i in range(n_chunks) if i not in chunks]
     if missing:
-        raise FileNotFoundError(
+        raise SweepNotFoundError(
             f"The sweep in {directory} is unfinished: {len(missing)} of {n_chunks} chunks "
             f"missing (first: {Store.chunk_name(missing[0])}). Rerun it to resume."
         )

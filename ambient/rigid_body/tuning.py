@@ -29,7 +29,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._errors import GainConditionError
+from .._errors import ArgumentTypeError, GainConditionError
 from .._tune.tune import (
     Parametrization,
     open_interval,
@@ -52,7 +52,7 @@ def epsilon_bound(k_P, K_D) -> jax.Array:
 def _fields(controller, names: tuple[str, ...]) -> None:
     missing = [n for n in names if not hasattr(controller, n)]
     if missing:
-        raise TypeError(
+        raise ArgumentTypeError(
             f"{type(controller).__name__} has no gain field(s) {missing}; this parametrization "
             f"tunes controllers with the fields {list(names)}."
         )
