@@ -259,3 +259,60 @@ def test_torque_body_names_k_e_when_not_stabilizable():
     )
     with pytest.raises(ambient.NotStabilizableError, match=r"6 uncontrollable.*\(k_e > 0\)"):
         ambient.lqr(lin, np.eye(12), np.eye(3))
+
+
+class DoubleIntegrator(ambient.AbstractSystem):
+    """Unconstrained: R^2 with ``d/dt (p, v) = (v, u)``; its manifold is all of R^2."""
+
+    state_dim: int = eqx.field(static=True, default=2)
+    input_dim: int = eqx.field(static=True, default=1)
+
+    @property
+    def layout(self):
+        return ambient.StateLayout.flat(2)
+
+    @property
+    def manifold(self):
+        return ambient.Unconstrained()
+
+    def dynamics(self, x, u):
+        return jnp.array([x[1], u[0]])
+
+    def metrics(self, x, x_ref):
+        return self.standard_metrics(x, x_ref)
+
+    def input_metrics(self, x, u):
+        return {}
+
+
+def test_an_unconstrained_system_has_no_constraint_term():
+    sys = DoubleIntegrator()
+    x = np.array([0.3, -1.2])
+    assert sys.constraint_dim == 0 and sys.codimension() == 0
+    np.testing.assert_array_equal(sys.potential_gradient(x), np.zeros(2))
+    assert float(sys.manifold_error(x)) == 0.0 and float(sys.domain_margin(x)) == 1.0
+    assert set(sys.metrics(x, np.zeros(2))) == {"err"}  # no drift without a constraint
+    np.testing.assert_allclose(sys.metrics(x, np.zeros(2))["err"], np.hypot(0.3, 1.2))
+    lin = ambient.linearize(sys, np.zeros(2), np.zeros(1))
+    np.testing.assert_array_equal(lin.A, [[0.0, 1.0], [0.0, 0.0]])
+    np.testing.assert_array_equal(lin.B, [[0.0], [1.0]])
+
+
+def test_the_so3_part_is_one_definition_in_both_models():
+    # The rigid body (R at 0) and the quadrotor (R at 6) compose the same SO3Constraint; both
+    # give R^T R - I (NumPy), S = k_e/2, codimension 6, det R and the same message.
+    rng = np.random.default_rng(0)
+    A = np.eye(3) + 0.1 * rng.standard_normal((3, 3))
+    W = rng.standard_normal(3)
+    body = ambient.rigid_body.RigidBody(k_e=0.7)
+    quad = ambient.quadrotor.Quadrotor(k_e=0.7)
+    xb = np.r_[A.reshape(9), W]
+    xq = np.r_[np.ones(3), -np.ones(3), A.reshape(9), W]
+    want = (A.T @ A - np.eye(3)).reshape(9)
+    for system, x in ((body, xb), (quad, xq)):
+        assert isinstance(system.manifold, ambient.SO3Constraint)
+        np.testing.assert_allclose(system.constraint(x), want, atol=1e-15)
+        assert float(system.constraint_weight()) == 0.35
+        assert system.codimension() == 6 and system.constraint_gain_name == "k_e"
+        np.testing.assert_allclose(system.domain_margin(x), np.linalg.det(A), rtol=1e-14)
+        assert system.explain_manifold_error(x, 1e-6).startswith("R is not a rotation matrix")
