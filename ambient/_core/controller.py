@@ -4,12 +4,11 @@ A controller may carry an internal state ``z`` (an integrator, say) of shape ``(
 integrated alongside the plant: ``u = controller(t, x, z)``, ``dz/dt = state_rate(t, x, z)``.
 Static controllers have ``p = 0``.
 
-A sampled-data controller (a digital loop: sensors sampled at a fixed rate, an estimator
-updated at the samples, a zero-order hold) also states its
-[``sample_period``][ambient.AbstractController.sample_period] and a
-[``discrete_update``][ambient.AbstractController.discrete_update] of ``z``: the solve core
-applies it at ``ts[0] + k * period`` (``k = 0, 1, ...``) on a fixed step that divides the
-period. Continuous-time controllers keep the defaults (no period, no update).
+A sampled-data controller ([``AbstractSampledController``][ambient.AbstractSampledController]:
+a digital loop, sensors sampled at a fixed rate, an estimator updated at the samples, a
+zero-order hold) also states its sample period and a discrete update of ``z``, which the solve
+core applies at ``ts[0] + k * period`` (``k = 0, 1, ...``) on a fixed step that divides the
+period.
 """
 
 from __future__ import annotations
@@ -40,18 +39,6 @@ class AbstractController(eqx.Module):
     def reference(self, t) -> tuple[jax.Array, jax.Array]:
         """The reference ``(x_ref(t), u_ref(t))`` that the controller stabilizes or tracks."""
 
-    def sample_period(self) -> float | None:
-        """The period of the discrete updates of ``z``, s (a static Python float), or
-        ``None`` (the default) for a continuous-time controller."""
-        return None
-
-    def discrete_update(self, t, x: jax.Array, z: jax.Array) -> jax.Array:
-        """The controller state just after the sample at time ``t`` (plant state ``x``,
-        state ``z`` just before), shape ``(p,)``. Called at ``ts[0] + k * period`` when
-        [``sample_period``][ambient.AbstractController.sample_period] is not ``None``;
-        the default keeps ``z``."""
-        return z
-
 
 class AbstractStaticController(AbstractController):
     """A controller without internal state: subclasses implement
@@ -69,3 +56,25 @@ class AbstractStaticController(AbstractController):
 
     def state_rate(self, t, x, z):
         return jnp.zeros(0)
+
+
+class AbstractSampledController(AbstractController):
+    """A controller whose state ``z`` also jumps at sample times ``ts[0] + k * period``
+    (``k = 0, 1, ...``): ``z <- discrete_update(t_k, x, z)``, between them ``dz/dt =
+    state_rate``. The solve core integrates it on a fixed step that divides the period."""
+
+    @abc.abstractmethod
+    def sample_period(self) -> float:
+        """The period of the discrete updates, s (a static Python float)."""
+
+    @abc.abstractmethod
+    def discrete_update(self, t, x: jax.Array, z: jax.Array) -> jax.Array:
+        """The controller state just after the sample at time ``t`` (plant state ``x``,
+        state ``z`` just before), shape ``(p,)``."""
+
+
+def sample_period(controller: AbstractController) -> float | None:
+    """The sample period of a sampled-data controller, ``None`` for a continuous-time one."""
+    if isinstance(controller, AbstractSampledController):
+        return controller.sample_period()
+    return None

@@ -9,7 +9,7 @@ holds the input ``u_k = controller(t_k, x_hat_k, z_c)`` until the next sample (z
 hold). The closed loop's state is the plant's ``x`` and the controller state ``z``, which
 holds the estimator's state, the last gyro sample, ``x_hat``, ``u`` and the inner
 controller's own state. Since it is an
-[``AbstractController``][ambient.AbstractController], [``ambient.simulate``][],
+[``AbstractSampledController``][ambient.AbstractSampledController], [``ambient.simulate``][],
 [``ambient.simulate_batch``][], the report and [``ambient.tune``][] take it unchanged; the
 solve core applies the samples on a fixed step that divides the period.
 
@@ -27,7 +27,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.flatten_util import ravel_pytree
 
-from .._core.controller import AbstractController
+from .._core.controller import AbstractController, AbstractSampledController
 from .._core.layout import StateLayout
 from .._core.system import AbstractSystem
 from .._errors import ArgumentError, ArgumentTypeError, SampleRateError
@@ -51,7 +51,52 @@ def _key_data(key) -> jax.Array:
     return key
 
 
-class OutputFeedback(AbstractController):
+def _check_parts(system, controller, estimator, sensors, rate, rotation, angular_velocity):
+    """Raise unless the parts of an output-feedback loop fit together (``OutputFeedback``)."""
+    for obj, kind, name in (
+        (system, AbstractSystem, "system"),
+        (controller, AbstractController, "controller"),
+        (sensors, SensorModel, "sensors"),
+    ):
+        if not isinstance(obj, kind):
+            raise ArgumentTypeError(
+                f"{name} must be an ambient {kind.__name__}, got {describe(obj)}."
+            )
+    if estimator is not None and not isinstance(estimator, AbstractAttitudeEstimator):
+        raise ArgumentTypeError(
+            "estimator must be an ambient.estimation estimator (AmbientEKF, "
+            f"AmbientObserver, MEKF, Mahony) or None, got {describe(estimator)}."
+        )
+    layout = system.layout
+    for name, size in ((rotation, 9), (angular_velocity, 3)):
+        if name not in layout.names or layout.component(name).size != size:
+            raise ArgumentTypeError(
+                f"output feedback reads a rotation {rotation!r} (3, 3) and an angular "
+                f"velocity {angular_velocity!r} (3,) from the plant's state, but "
+                f"{layout.describe()} Name them with rotation=..., angular_velocity=..."
+            )
+    if rate is not None:
+        rate = positive_number("rate", rate)
+        if not np.isclose(1.0 / rate, sensors.dt, rtol=1e-12, atol=0.0):
+            raise SampleRateError(
+                f"rate = {rate!r} Hz but the sensors are sampled every {sensors.dt!r} s; "
+                f"build them with SensorModel(..., dt={1.0 / rate!r}) or drop rate=."
+            )
+    if estimator is not None and not np.isclose(
+        estimator.sensors.dt, sensors.dt, rtol=1e-12, atol=0.0
+    ):
+        raise SampleRateError(
+            f"the estimator was built for dt = {estimator.sensors.dt!r} s but the sensors "
+            f"are sampled every {sensors.dt!r} s; build both with the same dt."
+        )
+    if sensors.bias == "random_walk":
+        raise ArgumentError(
+            "output feedback draws a 'zero' or 'constant' gyro bias; a random-walk bias "
+            "is not supported in the loop yet (use bias='constant')."
+        )
+
+
+class OutputFeedback(AbstractSampledController):
     """``controller`` closed on ``estimator``'s estimate from ``sensors`` sampled every
     ``sensors.dt`` (module docstring).
 
@@ -115,47 +160,7 @@ class OutputFeedback(AbstractController):
         rotation: str = "R",
         angular_velocity: str = "Omega",
     ):
-        for obj, kind, name in (
-            (system, AbstractSystem, "system"),
-            (controller, AbstractController, "controller"),
-            (sensors, SensorModel, "sensors"),
-        ):
-            if not isinstance(obj, kind):
-                raise ArgumentTypeError(
-                    f"{name} must be an ambient {kind.__name__}, got {describe(obj)}."
-                )
-        if estimator is not None and not isinstance(estimator, AbstractAttitudeEstimator):
-            raise ArgumentTypeError(
-                "estimator must be an ambient.estimation estimator (AmbientEKF, "
-                f"AmbientObserver, MEKF, Mahony) or None, got {describe(estimator)}."
-            )
-        layout = system.layout
-        for name, size in ((rotation, 9), (angular_velocity, 3)):
-            if name not in layout.names or layout.component(name).size != size:
-                raise ArgumentTypeError(
-                    f"output feedback reads a rotation {rotation!r} (3, 3) and an angular "
-                    f"velocity {angular_velocity!r} (3,) from the plant's state, but "
-                    f"{layout.describe()} Name them with rotation=..., angular_velocity=..."
-                )
-        if rate is not None:
-            rate = positive_number("rate", rate)
-            if not np.isclose(1.0 / rate, sensors.dt, rtol=1e-12, atol=0.0):
-                raise SampleRateError(
-                    f"rate = {rate!r} Hz but the sensors are sampled every {sensors.dt!r} s; "
-                    f"build them with SensorModel(..., dt={1.0 / rate!r}) or drop rate=."
-                )
-        if estimator is not None and not np.isclose(
-            estimator.sensors.dt, sensors.dt, rtol=1e-12, atol=0.0
-        ):
-            raise SampleRateError(
-                f"the estimator was built for dt = {estimator.sensors.dt!r} s but the sensors "
-                f"are sampled every {sensors.dt!r} s; build both with the same dt."
-            )
-        if sensors.bias == "random_walk":
-            raise ArgumentError(
-                "output feedback draws a 'zero' or 'constant' gyro bias; a random-walk bias "
-                "is not supported in the loop yet (use bias='constant')."
-            )
+        _check_parts(system, controller, estimator, sensors, rate, rotation, angular_velocity)
         P0 = DEFAULT_P0_STD**2 * jnp.eye(3) if P0 is None else check_initial_estimate(
             jnp.eye(3), P0
         )[1]  # fmt: skip
@@ -164,7 +169,7 @@ class OutputFeedback(AbstractController):
         self.initial_error_std = float(
             positive_number("initial_error_std", initial_error_std, allow_zero=True)
         )
-        self.layout, self.input_dim = layout, int(system.input_dim)
+        self.layout, self.input_dim = system.layout, int(system.input_dim)
         self.rotation, self.angular_velocity = rotation, angular_velocity
 
     # -- per-trajectory keys ---------------------------------------------------------------

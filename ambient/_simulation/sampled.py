@@ -1,7 +1,7 @@
 """Sampled-data controllers in the solve core: a diffrax solver that applies a controller's
-[``discrete_update``][ambient.AbstractController.discrete_update] at its sample times.
+[``discrete_update``][ambient.AbstractSampledController.discrete_update] at its sample times.
 
-A controller with a [``sample_period``][ambient.AbstractController.sample_period] is integrated
+An [``AbstractSampledController``][ambient.AbstractSampledController] is integrated
 on a fixed step that divides the period. At the start of every step that begins on a sample
 time ``t_k = ts[0] + k * period`` (``k >= 1``; the sample at ``ts[0]`` is applied to the
 initial state), the controller state is replaced by ``discrete_update(t_k, x, z)`` and the
@@ -21,7 +21,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-from .._core.controller import AbstractController
+from .._core.controller import AbstractController, AbstractSampledController, sample_period
 from .._errors import ArgumentError
 from .._validate import is_concrete
 
@@ -33,7 +33,7 @@ _SAMPLE_TOL = 1e-6
 def check_sampling(controller: AbstractController, stepsize_controller, dt0) -> None:
     """Raise [``ArgumentError``][ambient.ArgumentError] unless a sampled ``controller`` runs
     on a fixed step that divides its period (checked when ``dt0`` is concrete)."""
-    period = controller.sample_period()
+    period = sample_period(controller)
     if period is None:
         return
     if not isinstance(stepsize_controller, diffrax.ConstantStepSize) or dt0 is None:
@@ -58,7 +58,7 @@ class SampledSolver(diffrax.AbstractSolver):
     state is ``y = (x, z)`` with ``x`` the first ``n`` entries."""
 
     solver: diffrax.AbstractSolver
-    controller: AbstractController
+    controller: AbstractSampledController
     t_origin: jax.Array
     n: int = eqx.field(static=True)
     period: float = eqx.field(static=True)

@@ -15,7 +15,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-from .._core.controller import AbstractController
+from .._core.controller import AbstractController, AbstractSampledController, sample_period
 from .._core.system import AbstractSystem
 from . import scalarize as _scalarize
 from .sampled import SampledSolver, check_sampling
@@ -85,14 +85,14 @@ def solve(
     small array held as scalars, the state a tuple of rows), the fast batch path; a field
     with a primitive the transform lacks runs the standard path instead, with one warning per
     reason. A sampled-data controller (one with a
-    [``sample_period``][ambient.AbstractController.sample_period]) always runs the standard
+    [``AbstractSampledController``][ambient.AbstractSampledController]) always runs the standard
     path, with its discrete updates applied at the sample times (``sampled.py``).
 
     **Raises:** [``ArgumentError``][ambient.ArgumentError] for a sampled controller without a
     fixed step that divides its period.
     """
     check_sampling(controller, integrator.stepsize_controller, integrator.dt0)
-    if scalarized and controller.sample_period() is None:
+    if scalarized and sample_period(controller) is None:
         try:
             return _integrate(system, controller, x0, ts, integrator, True)
         except _scalarize.Unsupported as e:
@@ -105,10 +105,9 @@ def _integrate(system, controller, x0, ts, integrator: Integrator, scalarized: b
     field = closed_loop_field(system, controller)
     z0 = controller.init_state()
     solver = integrator.solver
-    period = controller.sample_period()
-    if period is not None:  # the sample at ts[0] acts on the initial state
+    if isinstance(controller, AbstractSampledController):  # sample ts[0] acts on the start
         z0 = controller.discrete_update(ts[0], x0, z0)
-        solver = SampledSolver(solver, controller, ts[0], n, period)
+        solver = SampledSolver(solver, controller, ts[0], n, controller.sample_period())
     y0 = jnp.concatenate([x0, z0])
     y_init: Any
     if scalarized:  # raises Unsupported before anything is solved
