@@ -5,9 +5,10 @@ float64 is enabled on import.
 
 The root holds the generic API, in the order of the data path: model contract -> modified
 system -> linearization -> design -> controllers -> simulation -> batch -> report. Each model
-lives in its own namespace ([``ambient.rigid_body``][], [``ambient.spherical_pendulum``][],
-[``ambient.quadrotor``][]), and each manifold in its own module ([``ambient.so3``][],
-[``ambient.sphere``][]).
+is a package of its own and is imported from there only ([``ambient.rigid_body``][],
+[``ambient.spherical_pendulum``][], [``ambient.quadrotor``][]), and each manifold has its own
+module ([``ambient.so3``][], [``ambient.sphere``][]). The studies that ``ambient reproduce``
+runs are [``ambient.experiments``][] (imported on demand: ``from ambient import experiments``).
 """
 
 from . import _config  # noqa: F401  (enables float64 before anything else runs)
@@ -33,6 +34,7 @@ from ._cache import enable_compilation_cache as enable_compilation_cache
 # the contract and the modified system
 from ._core.constrained import ConstrainedSystem as ConstrainedSystem
 from ._core.controller import AbstractController as AbstractController
+from ._core.controller import AbstractSampledController as AbstractSampledController
 from ._core.controller import AbstractStaticController as AbstractStaticController
 from ._core.layout import Component as Component
 from ._core.layout import StateLayout as StateLayout
