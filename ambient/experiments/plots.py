@@ -1,9 +1,9 @@
 """Plots of the experiments' results: the drift comparison, Lee's cases and the quadrotor
-Monte-Carlo comparison. With [``ambient.plot``][], the only modules that import matplotlib."""
+Monte-Carlo comparison. With [``ambient.plot``][], the only modules that import matplotlib (here
+inside each function, so importing ``ambient.experiments`` stays light for the command line)."""
 
 from __future__ import annotations
 
-import matplotlib.pyplot as plt
 import numpy as np
 
 from .montecarlo import ATTITUDE, PEAK_ROTOR
@@ -15,6 +15,8 @@ def plot_drift_comparison(runs, *, dt: float | None = None):
     **Arguments:** ``runs``, a mapping from ``k_e`` to a [``Trajectory``][ambient.Trajectory] with
     a ``"drift"`` metric; ``dt``, the fixed step, for the title. **Returns:** the ``Figure``.
     """
+    import matplotlib.pyplot as plt
+
     fig, ax = plt.subplots(figsize=(6.4, 3.6))
     for k_e, traj in sorted(runs.items(), reverse=True):
         d = np.maximum(np.asarray(traj.metrics["drift"]), np.finfo(float).tiny)
@@ -46,6 +48,8 @@ def plot_quadrotor_case(comparison, *, title: str | None = None):
     limits, the rotor panels show the thrust applied (solid) and commanded (dotted), with the
     limits as dashed lines. **Returns:** the ``Figure``.
     """
+    import matplotlib.pyplot as plt
+
     c = comparison
     runs = [("Lee", c.lee), ("ambient", c.ambient)]
     fig = plt.figure(figsize=(12, 10.5))
@@ -110,6 +114,8 @@ def plot_quadrotor_monte_carlo(mc, *, labels=None, title: str | None = None):
     **Arguments:** ``mc``, an [``ambient.experiments.MonteCarloComparison``][]; ``labels``,
     display names of the controllers. **Returns:** the ``Figure``.
     """
+    import matplotlib.pyplot as plt
+
     scenarios = list(dict.fromkeys(s for s, _ in mc.results))
     controllers = list(dict.fromkeys(c for _, c in mc.results))
     labels = labels or {}
