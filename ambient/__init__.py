@@ -34,6 +34,7 @@ from ._cache import enable_compilation_cache as enable_compilation_cache
 # the contract and the modified system
 from ._core.constrained import ConstrainedSystem as ConstrainedSystem
 from ._core.controller import AbstractController as AbstractController
+from ._core.controller import AbstractExplainingController as AbstractExplainingController
 from ._core.controller import AbstractSampledController as AbstractSampledController
 from ._core.controller import AbstractStaticController as AbstractStaticController
 from ._core.layout import Component as Component

@@ -346,3 +346,68 @@ def test_a_dask_client_of_the_wrong_kind_is_named(small_batch, client):
     body, ctrl, x0s, ts = small_batch
     with pytest.raises(ambient.ArgumentTypeError, match="client must be None, a scheduler"):
         ambient.simulate_batch(body, ctrl, x0s, ts, client=client)
+
+
+# -- parametrizations refuse a margin that leaves their set ------------------------------------
+
+
+@pytest.mark.parametrize("eps", [0.0, -1e-3, np.nan, np.inf])
+@pytest.mark.parametrize("make", [rb.PDGains, rb.PIDGains, rb.TrackingPDGains, rb.CrossTermGains])
+def test_parametrizations_refuse_a_margin_outside_their_set(make, eps):
+    with pytest.raises(ambient.ArgumentError, match="eps must be a finite margin > 0"):
+        make(eps=eps)
+
+
+def test_lqr_weights_refuse_a_margin_outside_the_spd_set(double_integrators):
+    for eps in (0.0, -1.0):
+        with pytest.raises(ambient.ArgumentError, match="eps must be a finite margin > 0"):
+            ambient.LQRWeights(double_integrators, np.eye(4), np.eye(2), eps=eps)
+    with pytest.raises(ambient.ArgumentTypeError, match="diagonal must be True or False"):
+        ambient.LQRWeights(double_integrators, np.eye(4), np.eye(2), diagonal="yes")
+    assert rb.PDGains().eps == 1e-3  # the default margin is kept
+
+
+# -- Lee's controller explains its singular points ----------------------------------------------
+
+
+def _parallel_heading(t):
+    return jnp.array([0.0, 0.0, 1.0]) + 0.0 * t
+
+
+def test_lee_explains_a_vanishing_commanded_force(model):
+    from ambient._core.controller import explain_failure
+
+    ref = quad.hover_reference(model)
+    lee = quad.LeeController(ref, model, check_ts=None)
+    x = np.asarray(ref.state(0.0)).copy()
+    assert explain_failure(lee, 0.0, x, None) == ""  # at the reference: regular
+    # p = x_d - (m g / k_x) e3 at rest: -k_x e_x cancels -m g e3, so F = 0.
+    x[2] = -float(model.gravity * model.mass / lee.k_x)
+    assert not np.all(np.isfinite(np.asarray(lee.control(0.0, x))))
+    msg = explain_failure(lee, 0.0, x, None)
+    assert "commanded force" in msg and "vanishes" in msg and "t = 0" in msg
+    # a second instance: the same cancellation at t = 0.5 with a velocity error instead
+    x2 = np.asarray(ref.state(0.5)).copy()
+    x2[5] = -float(model.gravity * model.mass / lee.k_v)
+    assert "|F| = 0" in explain_failure(lee, 0.5, x2, None)
+
+
+def test_lee_explains_a_heading_parallel_to_the_thrust_axis(model):
+    from ambient._core.controller import explain_failure
+
+    ref = quad.FlatReference(quad.HarmonicPosition(), _parallel_heading, model)
+    with pytest.raises(ambient.ReferenceTrajectoryError, match="not finite.*singular"):
+        quad.LeeController(ref, model)  # the reference itself is singular there
+    lee = quad.LeeController(ref, model, check_ts=None)
+    x = np.asarray(quad.hover_reference(model).state(0.0))
+    assert not np.all(np.isfinite(np.asarray(lee.control(0.0, x))))
+    for t in (0.0, 1.0):
+        msg = explain_failure(lee, t, x, None)
+        assert "parallel to the commanded thrust axis" in msg and f"t = {t:g}" in msg
+
+
+def test_a_controller_without_singular_points_explains_nothing():
+    from ambient._core.controller import explain_failure
+
+    for ctrl in (rb.PDStabilizer(np.eye(3), 4.0, 2.0), rb.PIDStabilizer(np.eye(3), 4.0, 1.0, 2.0)):
+        assert explain_failure(ctrl, 0.0, np.zeros(12), ctrl.init_state()) == ""

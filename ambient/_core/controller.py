@@ -73,6 +73,25 @@ class AbstractSampledController(AbstractController):
         state ``z`` just before), shape ``(p,)``."""
 
 
+class AbstractExplainingController(eqx.Module):
+    """A controller with singular points of its own (a division by a norm that can vanish, a
+    frame built from two vectors that can align) that it can name: mix it in and implement
+    [``explain_failure``][ambient.AbstractExplainingController.explain_failure]."""
+
+    @abc.abstractmethod
+    def explain_failure(self, t, x: jax.Array, z: jax.Array) -> str:
+        """Why the law is singular at the concrete ``(t, x, z)`` (its control is NaN there),
+        in words for a run's message; ``""`` when it is not singular there."""
+
+
+def explain_failure(controller: AbstractController, t, x, z) -> str:
+    """The controller's own account of a non-finite control at ``(t, x, z)`` (concrete), or
+    ``""`` for a controller that gives none."""
+    if isinstance(controller, AbstractExplainingController):
+        return controller.explain_failure(t, x, z)
+    return ""
+
+
 def sample_period(controller: AbstractController) -> float | None:
     """The sample period of a sampled-data controller, ``None`` for a continuous-time one."""
     if isinstance(controller, AbstractSampledController):

@@ -81,9 +81,16 @@ def check_continuity(fn: Callable, ts, *, tol: float = 1e-8, name: str = "x_ref"
         return
     a, b, r, entry = found
     what = describe(entry) if describe is not None else f"entry {entry}"
+    if not np.isfinite(r):
+        raise ReferenceTrajectoryError(
+            f"{name} is not finite (NaN or inf) between t = {a:.6g} and t = {b:.6g} (the first "
+            f"violation), in {what}: the reference is singular there (a norm that vanishes, "
+            "two vectors that align)."
+        )
     raise ReferenceTrajectoryError(
-        f"{name} jumps between t = {a:.6g} and t = {b:.6g} (the first violation): "
-        f"|{name}(b) - {name}(a) - integral of d{name}/dt| = {r:.3g} in {what}, so {name} is "
-        "not continuous there (or not differentiable as autodiff sees it). A reference must be "
-        "one smooth function of t; check its pieces (jnp.where, piecewise definitions)."
+        f"{name} jumps between t = {a:.6g} and t = {b:.6g} (the first violation): in {what}, "
+        f"its change over the interval differs from the integral of its autodiff derivative by "
+        f"{r:.3g}, so it is not continuous there (or not differentiable as autodiff sees it). "
+        "A reference must be one smooth function of t; check its pieces (jnp.where, "
+        "piecewise definitions)."
     )

@@ -31,7 +31,13 @@ from .._design.linear_system import LinearSystem
 from .._design.lqr import lqr
 from .._design.lqr_grad import lqr_gain
 from .._errors import ArgumentTypeError, GainConditionError, ShapeError
-from .._validate import check_symmetric_positive_definite, format_values, positive_int
+from .._validate import (
+    check_bool,
+    check_symmetric_positive_definite,
+    format_values,
+    positive_int,
+    positive_number,
+)
 from .cost import MonteCarloCost
 
 # -- maps from unconstrained parameters onto constrained sets ---------------------------------
@@ -154,6 +160,11 @@ class LQRWeights(Parametrization):
     eps: float = eqx.field(static=True)
 
     def __init__(self, linear_system: LinearSystem, Q, R, *, diagonal: bool = True, eps=1e-6):
+        # eps is the smallest eigenvalue Q and R keep: at eps <= 0 the map leaves the SPD set.
+        eps = positive_number(
+            "eps", eps, what="a finite margin > 0 (the least eigenvalue of Q, R)"
+        )
+        diagonal = check_bool("diagonal", diagonal)
         lqr(linear_system, Q, R)  # the design's own checks, with their messages
         n, m = linear_system.state_dim, linear_system.input_dim
         Q = weight_matrix("Q", Q, n, definite=True)
@@ -163,8 +174,8 @@ class LQRWeights(Parametrization):
         self.A = jnp.asarray(linear_system.A)
         self.B = jnp.asarray(linear_system.B)
         self.Q0, self.R0 = jnp.asarray(Q), jnp.asarray(R)
-        self.diagonal = bool(diagonal)
-        self.eps = float(eps)
+        self.eps = eps
+        self.diagonal = diagonal
 
     def weights(self, theta) -> tuple[jax.Array, jax.Array]:
         """``(Q, R)`` of ``theta``."""

@@ -23,7 +23,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._core.controller import AbstractStaticController
+from .._core.controller import AbstractExplainingController, AbstractStaticController
 from .._design.continuity import check_continuity
 from .._errors import ArgumentTypeError, GainConditionError
 from .._validate import positive_number
@@ -35,12 +35,16 @@ from .reference import FlatReference, frame_from_thrust_axis
 _CHECK_TS = np.linspace(0.0, 10.0, 101)
 
 
+#: |F| (relative to the weight m g) or sin(b3_c, b1_d) below this counts as singular.
+_SINGULAR = 1e-9
+
+
 def _gain(name: str, value) -> jax.Array:
     # Lee's theorem needs every gain positive: its condition, so GainConditionError.
     return jnp.asarray(positive_number(name, value, error=GainConditionError))
 
 
-class LeeController(AbstractStaticController):
+class LeeController(AbstractStaticController, AbstractExplainingController):
     """Lee's geometric tracking controller, ``u = (f, M)``.
 
     **Arguments:**
@@ -179,3 +183,35 @@ class LeeController(AbstractStaticController):
 
     def reference(self, t):
         return self.flat.state(t), self.flat.u(t)
+
+    # -- singular points ------------------------------------------------------------------
+    def explain_failure(self, t, x, z=None) -> str:
+        """Which of the law's two singular points ``(t, x)`` is at (or ``""``): the commanded
+        force ``F`` vanishes, so the thrust axis ``b3_c = -F / |F|`` is undefined; or the
+        desired heading ``b1_d(t)`` is parallel to ``b3_c``, so ``b2_c = b3_c x b1_d / |...|``
+        is undefined. Concrete values only (it runs after a run, for its message)."""
+        p, v, _, _ = (np.asarray(a) for a in unpack_state(x))
+        t = float(t)
+        F = np.asarray(self.force_command(jnp.asarray(t), p, v))
+        b1 = np.asarray(self.flat.heading(jnp.asarray(t)))
+        nF, nb1 = float(np.linalg.norm(F)), float(np.linalg.norm(b1))
+        weight = float(self.mass * self.gravity)
+        if not np.isfinite(nF) or nF <= _SINGULAR * max(1.0, weight):
+            return (
+                f"Lee's controller is singular at t = {t:.6g}: the commanded force "
+                f"F = -k_x e_x - k_v e_v - m g e3 + m a_d = {np.round(F, 6).tolist()} vanishes "
+                f"(|F| = {nF:.3g}), so the thrust axis b3_c = -F/|F| is undefined. The position "
+                "error cancels gravity there (or the reference asks for free fall); start "
+                "elsewhere or lower the gains."
+            )
+        b3 = -F / nF
+        sine = float(np.linalg.norm(np.cross(b3, b1))) / nb1 if nb1 > 0 else 0.0
+        if not np.isfinite(sine) or sine <= _SINGULAR:
+            return (
+                f"Lee's controller is singular at t = {t:.6g}: the desired heading b1_d(t) = "
+                f"{np.round(b1, 6).tolist()} is parallel to the commanded thrust axis b3_c = "
+                f"{np.round(b3, 6).tolist()} (|b3_c x b1_d| / |b1_d| = {sine:.3g}), so "
+                "b2_c = b3_c x b1_d / |b3_c x b1_d| and R_c are undefined. Choose a heading "
+                "that stays away from the thrust axis."
+            )
+        return ""

@@ -39,6 +39,7 @@ from .._tune.tune import (
     spd,
     spd_inverse,
 )
+from .._validate import positive_number
 from .control import check_kp_kd, pd_gains, pid_gains, tracking_epsilon_bound
 
 
@@ -47,6 +48,14 @@ def epsilon_bound(k_P, K_D) -> jax.Array:
     as a JAX function (traceable, differentiable where the extreme eigenvalues are)."""
     eig = jnp.linalg.eigvalsh(K_D)
     return jnp.minimum(jnp.sqrt(k_P), 4 * k_P * eig[0] / (4 * k_P + eig[-1] ** 2))
+
+
+def _check_margin(eps) -> None:
+    # eps is the smallest eigenvalue every gain keeps: at eps <= 0 (or NaN) the map leaves the
+    # SPD set (L L^T + eps I can be singular), so no theta would be safe.
+    positive_number(
+        "eps", eps, what="a finite margin > 0 (the smallest eigenvalue every gain keeps)"
+    )
 
 
 def _fields(controller, names: tuple[str, ...]) -> None:
@@ -66,6 +75,9 @@ class PDGains(Parametrization):
     eigenvalues above ``eps``."""
 
     eps: float = eqx.field(static=True, default=1e-3)
+
+    def __check_init__(self):
+        _check_margin(self.eps)
 
     def init(self, system, controller):
         _fields(controller, ("K_P", "K_D"))
@@ -91,6 +103,9 @@ class PIDGains(Parametrization):
     must be diagonal and satisfy them."""
 
     eps: float = eqx.field(static=True, default=1e-3)
+
+    def __check_init__(self):
+        _check_margin(self.eps)
 
     def init(self, system, controller):
         _fields(controller, ("K_P", "K_I", "K_D"))
@@ -136,6 +151,9 @@ class TrackingPDGains(Parametrization):
 
     eps: float = eqx.field(static=True, default=1e-3)
 
+    def __check_init__(self):
+        _check_margin(self.eps)
+
     def init(self, system, controller):
         return _kp_kd_init(controller, self.eps)
 
@@ -155,6 +173,9 @@ class CrossTermGains(Parametrization):
     ``theta = {"k_P", "K_D", "eps"}``."""
 
     eps: float = eqx.field(static=True, default=1e-3)
+
+    def __check_init__(self):
+        _check_margin(self.eps)
 
     def init(self, system, controller):
         theta = _kp_kd_init(controller, self.eps)
