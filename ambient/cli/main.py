@@ -39,7 +39,8 @@ def build_parser() -> argparse.ArgumentParser:
         description="Regenerate Fig. 1 (stabilization) and Fig. 2 (tracking) of Chang (CDC "
         "2017) as PNG and CSV files; 'drift' compares k_e = 1 with k_e = 0; 'quadrotor' flies "
         "Lee 2010's two cases with Lee's controller and the ambient designs; "
-        "'quadrotor-montecarlo' compares them from uniform attitudes (heavy: minutes).",
+        "'quadrotor-montecarlo' compares them from uniform attitudes (heavy: minutes); "
+        "'estimation' runs the attitude-estimation study (heavy: tens of minutes at n = 1000).",
     )
     rep.add_argument(
         "experiment",
@@ -52,6 +53,7 @@ def build_parser() -> argparse.ArgumentParser:
             "drift",
             "quadrotor",
             "quadrotor-montecarlo",
+            "estimation",
         ],
         help="which figure (default: all = stabilization and tracking)",
     )
@@ -59,8 +61,9 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument(
         "--n",
         type=int,
-        default=500,
-        help="trajectories per controller and scenario (quadrotor-montecarlo only; default 500)",
+        default=None,
+        help="trajectories per controller and scenario (quadrotor-montecarlo, default 500) or "
+        "runs per estimator and scenario (estimation, default 1000)",
     )
     rep.add_argument(
         "--seed", type=int, default=0, help="seed of the initial states (quadrotor-montecarlo)"

@@ -30,7 +30,14 @@ from ..experiments.plots import (
 )
 
 CSV_COLUMNS = ("err_R", "err_Omega", "drift")
-EXPERIMENTS = ("stabilization", "tracking", "drift", "quadrotor", "quadrotor-montecarlo")
+EXPERIMENTS = (
+    "stabilization",
+    "tracking",
+    "drift",
+    "quadrotor",
+    "quadrotor-montecarlo",
+    "estimation",
+)
 
 
 def _run(setup) -> Trajectory:
@@ -38,12 +45,13 @@ def _run(setup) -> Trajectory:
     return simulate(system, controller, x0, ts)
 
 
-def reproduce(which: str, out: str | Path, *, n: int = 500, seed: int = 0) -> list[Path]:
+def reproduce(which: str, out: str | Path, *, n: int | None = None, seed: int = 0) -> list[Path]:
     """Run one experiment (``"stabilization"``, ``"tracking"`` or ``"drift"``) and write
     ``out/<which>.png`` and ``out/<which>.csv``; ``"quadrotor"`` and
     ``"quadrotor-montecarlo"`` write the files listed in ``reproduce_quadrotor`` and
-    ``reproduce_quadrotor_monte_carlo`` (``n`` and ``seed`` are the latter's). Returns the
-    paths written."""
+    ``reproduce_quadrotor_monte_carlo`` (``n``, default 500, and ``seed`` are the latter's);
+    ``"estimation"`` writes those of ``reproduce_estimation`` (``n`` runs per estimator and
+    scenario, default 1000). Returns the paths written."""
     from .. import plot
 
     if which not in EXPERIMENTS:
@@ -53,7 +61,9 @@ def reproduce(which: str, out: str | Path, *, n: int = 500, seed: int = 0) -> li
     if which == "quadrotor":
         return reproduce_quadrotor(out)
     if which == "quadrotor-montecarlo":
-        return reproduce_quadrotor_monte_carlo(out, n=n, seed=seed)
+        return reproduce_quadrotor_monte_carlo(out, n=500 if n is None else n, seed=seed)
+    if which == "estimation":
+        return reproduce_estimation(out, n=1000 if n is None else n, seed=seed)
     png, csv = out / f"{which}.png", out / f"{which}.csv"
     if which == "drift":
         runs = run_drift()
@@ -232,3 +242,36 @@ def reproduce_quadrotor_monte_carlo(out: Path, *, n: int = 500, seed: int = 0) -
     png = out / "quadrotor_montecarlo.png"
     plot.save(fig, png)
     return [md, js, npz, png]
+
+
+# -- attitude estimation ----------------------------------------------------------------------
+def _finite(v):
+    """JSON-ready: NumPy scalars to floats, and NaN or infinity (never converged, not
+    measured) to null."""
+    if isinstance(v, dict):
+        return {k: _finite(x) for k, x in v.items()}
+    if isinstance(v, list | tuple):
+        return [_finite(x) for x in v]
+    if isinstance(v, float | np.floating):
+        return float(v) if np.isfinite(v) else None
+    return v
+
+
+def reproduce_estimation(out: Path, *, n: int = 1000, seed: int = 0, **kw) -> list[Path]:
+    """The estimation study (``ambient.experiments.estimation_study``, ``kw`` are its
+    options): ``estimation.png`` (attitude error against time per estimator, 3-sigma for the
+    filters), ``estimation.csv`` (header ``CSV_HEADER`` of ``ambient.experiments.estimation``,
+    one row per estimator) and ``estimation_summary.json`` (NEES band, batched timings, drift,
+    bias errors, convergence from 30/90/179 degrees and Haar, with and without noise; null
+    where a run never converged or a number was not measured)."""
+    from .. import plot
+    from ..experiments.estimation import estimation_study, plot_estimation, write_csv
+
+    study = estimation_study(n, seed=seed, **kw)
+    for note in study.notes:
+        print(note)
+    png, csv, js = out / "estimation.png", out / "estimation.csv", out / "estimation_summary.json"
+    write_csv(study, csv)
+    js.write_text(json.dumps(_finite(study.summary), indent=2) + "\n")
+    plot.save(plot_estimation(study), png)
+    return [png, csv, js]

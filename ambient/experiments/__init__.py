@@ -1,13 +1,16 @@
 """The experiments: what ``ambient reproduce`` runs, as plain functions over the public API.
 
 The paper's Fig. 1 and Fig. 2 and the drift comparison on the rigid body; Lee 2010's two
-quadrotor cases, flown by Lee's controller and by the ambient designs; and the quadrotor
-Monte-Carlo comparison from uniform attitudes. Each ``*_setup`` returns
-``(system, controller, x0, ts)`` so the exact experiment can be rerun or varied. The pinned
+quadrotor cases, flown by Lee's controller and by the ambient designs; the quadrotor
+Monte-Carlo comparison from uniform attitudes; and the attitude-estimation study. Each
+``*_setup`` returns ``(system, controller, x0, ts)`` so the exact experiment can be rerun or varied. The pinned
 constants of a study (save grids, step sizes, thresholds) live here, not in the model
 namespaces.
 """
 
+from .estimation import EstimationStudy as EstimationStudy
+from .estimation import estimation_study as estimation_study
+from .estimation import plot_estimation as plot_estimation
 from .lee_cases import CASE2_R0_PRINTED as CASE2_R0_PRINTED
 from .lee_cases import LEE_TS as LEE_TS
 from .lee_cases import CaseComparison as CaseComparison

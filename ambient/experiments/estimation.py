@@ -1,0 +1,444 @@
+"""The attitude-estimation study (issue 18): the ambient observer and EKF against the MEKF,
+Mahony's filter and, when installed, the ``ahrs`` package, on the UKF-M benchmark, with a
+gyro bias, and from large initial errors.
+
+Every run is drawn from its own key (``jax.random.split(PRNGKey(seed), n)``); batches are a
+``jax.vmap`` of the estimators' ``lax.scan`` in chunks of fixed size, so one compilation
+serves a whole study and a row is reproducible on its own.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from scipy.stats import chi2
+
+from .._estimation.base import AbstractAttitudeEstimator
+from .._estimation.ekf import AmbientEKF
+from .._estimation.mahony import Mahony
+from .._estimation.mekf import MEKF
+from .._estimation.observer import AmbientObserver
+from .._estimation.scenarios import DEG, Scenario, benchmark, bias_scenario, large_error_scenario
+from .._estimation.sensors import SensorModel, benchmark_sensors
+from .._validate import positive_int
+from ..manifolds import so3
+
+ESTIMATORS = ("ambient_observer", "ambient_ekf", "mekf", "mahony")
+AHRS_ESTIMATORS = ("ahrs_mahony", "ahrs_ekf")
+CSV_HEADER = "estimator,rmse_deg,rmse_after_10s_deg,nees_mean,converged_from_179_deg,us_per_update"
+#: An estimate has converged once its error stays below this, degrees.
+CONVERGED_DEG = 5.0
+#: Errors and NEES are averaged from this time on for the "after the transient" figures, s.
+TRANSIENT = 10.0
+LARGE_ERRORS = (30.0, 90.0, 179.0, None)  # None: Haar-uniform
+
+
+def estimators(
+    sensors: SensorModel | None = None, *, estimate_bias: bool = False
+) -> dict[str, AbstractAttitudeEstimator]:
+    """The four estimators of the study, as configured in it: the ambient observer (LQR
+    design) and EKF with ``k_e = 1``, the MEKF, and Mahony's filter (``k_P = 1``,
+    ``k_I = 0.3``, ``k_i = 1``, always estimating its bias)."""
+    sensors = benchmark_sensors() if sensors is None else sensors
+    return {
+        "ambient_observer": AmbientObserver.from_design(sensors, estimate_bias=estimate_bias),
+        "ambient_ekf": AmbientEKF(sensors, estimate_bias=estimate_bias),
+        "mekf": MEKF(sensors, estimate_bias=estimate_bias),
+        "mahony": Mahony(sensors),
+    }
+
+
+def run_errors(estimator: AbstractAttitudeEstimator, sc: Scenario) -> dict[str, jax.Array]:
+    """One run's error series, each shape ``(N+1,)``: ``err`` (rad, the angle of
+    ``project(R_hat)^T R``), ``nees`` (NaN for an observer), ``sigma`` (``sqrt(tr P)``, rad),
+    ``bias_err`` (``|b_hat - b|``, rad/s) and ``drift`` (``||R_hat^T R_hat - I||``)."""
+    e = estimator.run(sc.data, sc.R0_hat, sc.P0)
+
+    def at(R_hat, P, R):
+        th = so3.log(so3.project(R_hat).T @ R, tol=None)
+        return th, th @ jnp.linalg.solve(P, th), jnp.sqrt(jnp.trace(P))
+
+    th, nees, sigma = jax.vmap(at)(e.R_hat, e.P, sc.R)
+    return {
+        "err": jnp.linalg.norm(th, axis=1),
+        "nees": nees,
+        "sigma": sigma,
+        "bias_err": jnp.linalg.norm(e.b_hat - sc.bias, axis=1),
+        "drift": e.drift,
+    }
+
+
+def _summarize(series, dt: float):
+    """Per-time sums over a chunk and per-run scalars."""
+    err = series["err"]
+    k10 = int(round(TRANSIENT / dt))
+    above = err > CONVERGED_DEG * DEG
+    idx = jnp.arange(err.shape[1])
+    last_above = jnp.max(jnp.where(above, idx[None, :], -1), axis=1)
+    t_conv = jnp.where(above[:, -1], jnp.inf, (last_above + 1) * dt)
+    return {
+        "sum_err2": jnp.sum(err**2, axis=0),
+        "sum_nees": jnp.sum(series["nees"], axis=0),
+        "sum_sigma2": jnp.sum(series["sigma"] ** 2, axis=0),
+        "rmse": jnp.sqrt(jnp.mean(err**2, axis=1)),
+        "rmse10": jnp.sqrt(jnp.mean(err[:, k10:] ** 2, axis=1)),
+        "final": jnp.mean(err[:, -k10:], axis=1),
+        "t_conv": t_conv,
+        "bias_final": jnp.mean(series["bias_err"][:, -k10:], axis=1),
+        "drift_max": jnp.max(series["drift"], axis=1),
+        "drift_max10": jnp.max(series["drift"][:, k10:], axis=1),
+        "example_err": err[0],
+        "example_sigma": series["sigma"][0],
+    }
+
+
+@dataclasses.dataclass
+class BatchStats:
+    """One estimator on ``n`` runs of one scenario: per-time means (``rms_err``, rad;
+    ``mean_nees``; ``rms_sigma``, rad) and per-run arrays (``rmse``, ``rmse10``, ``final``,
+    ``t_conv``, ``bias_final``, ``drift_max``, ``drift_max10``), run 0's ``example_err`` and
+    ``example_sigma``, and ``us_per_step`` (batched, per run and step)."""
+
+    ts: np.ndarray
+    rms_err: np.ndarray
+    mean_nees: np.ndarray
+    rms_sigma: np.ndarray
+    per_run: dict[str, np.ndarray]
+    example_err: np.ndarray
+    example_sigma: np.ndarray
+    us_per_step: float
+
+
+def run_batch(
+    estimator: AbstractAttitudeEstimator,
+    make_scenario: Callable[[jax.Array], Scenario],
+    n: int,
+    *,
+    seed: int = 0,
+    chunk: int = 100,
+) -> BatchStats:
+    """``n`` runs of ``make_scenario(key)`` (keys ``split(PRNGKey(seed), n)``), in chunks of
+    at most ``chunk`` runs (one compilation). ``us_per_step`` times the chunks after the
+    first, NaN when there is one chunk only."""
+    n = positive_int("n", n)
+    # The largest chunk size <= chunk that divides n: every chunk has one shape.
+    chunk = max(d for d in range(1, min(positive_int("chunk", chunk), n) + 1) if n % d == 0)
+    keys = jax.random.split(jax.random.PRNGKey(seed), n)
+
+    draw = _drawer(make_scenario)
+    parts, ts = [], None
+    elapsed, steps = 0.0, 0
+    for i in range(0, n, chunk):
+        scs = draw(keys[i : i + chunk])
+        t0 = time.perf_counter()
+        out, ts = _one_chunk(estimator, scs)
+        parts.append(jax.tree_util.tree_map(np.asarray, out))
+        if i > 0:  # the first chunk pays the compilation
+            elapsed += time.perf_counter() - t0
+            steps += chunk * (len(ts) - 1)
+    sums = {k: sum(p[k] for p in parts) for k in _SUMS}
+    per_run = {k: np.concatenate([p[k] for p in parts]) for k in _PER_RUN}
+    return BatchStats(
+        np.asarray(ts),
+        np.sqrt(sums["sum_err2"] / n),
+        sums["sum_nees"] / n,
+        np.sqrt(sums["sum_sigma2"] / n),
+        per_run,
+        parts[0]["example_err"],
+        parts[0]["example_sigma"],
+        1e6 * elapsed / steps if steps else float("nan"),
+    )
+
+
+@functools.lru_cache(maxsize=64)
+def _drawer(make_scenario):
+    # One compiled draw per scenario function, shared by every estimator that runs on it.
+    return jax.jit(jax.vmap(make_scenario))
+
+
+@eqx.filter_jit
+def _one_chunk(est, scs):
+    # Scenarios come in as data, so one compilation per estimator serves every scenario.
+    series = jax.vmap(lambda sc: run_errors(est, sc))(scs)
+    return _summarize(series, est.sensors.dt), scs.ts[0]
+
+
+_SUMS = ("sum_err2", "sum_nees", "sum_sigma2")
+_PER_RUN = ("rmse", "rmse10", "final", "t_conv", "bias_final", "drift_max", "drift_max10")
+
+
+def time_single_run(estimator: AbstractAttitudeEstimator, sc: Scenario, repeats: int = 3) -> float:
+    """Microseconds per update of one run (one ``lax.scan``), after compilation."""
+    estimator.run(sc.data, sc.R0_hat, sc.P0).R_hat.block_until_ready()
+    best = np.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        estimator.run(sc.data, sc.R0_hat, sc.P0).R_hat.block_until_ready()
+        best = min(best, time.perf_counter() - t0)
+    return 1e6 * best / sc.data.num_steps
+
+
+def nees_band(n: int, dim: int = 3, level: float = 0.95) -> tuple[float, float]:
+    """The ``level`` band of the mean of ``n`` independent ``chi2(dim)`` NEES values."""
+    lo, hi = chi2.ppf([(1 - level) / 2, (1 + level) / 2], dim * n) / n
+    return float(lo), float(hi)
+
+
+def _ahrs_available() -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec("ahrs") is not None
+
+
+def ahrs_runs(which: str, make_scenario, n: int, *, seed: int = 0) -> dict[str, np.ndarray]:
+    """``n`` runs of an ``ahrs`` filter (``"ahrs_mahony"`` or ``"ahrs_ekf"``) on
+    ``make_scenario`` with the study's keys: per-run ``rmse``, ``rmse10``, ``final``, ``t_conv``,
+    the per-time ``rms_err`` and ``us_per_step`` (its Python loop)."""
+    from ..interop.ahrs import ahrs_ekf, ahrs_mahony
+
+    fn = ahrs_mahony if which == "ahrs_mahony" else ahrs_ekf
+    keys = jax.random.split(jax.random.PRNGKey(seed), n)
+    sensors = benchmark_sensors()
+    err_all, elapsed, steps = [], 0.0, 0
+    for k in keys:
+        sc = jax.tree_util.tree_map(np.asarray, make_scenario(k))
+        t0 = time.perf_counter()
+        R_hat = fn(sc.data, sensors, sc.R0_hat)
+        elapsed += time.perf_counter() - t0
+        steps += sc.data.num_steps
+        rel = np.einsum("kji,kjl->kil", R_hat, sc.R)
+        cos = np.clip((np.trace(rel, axis1=1, axis2=2) - 1) / 2, -1, 1)
+        err_all.append(np.arccos(cos))
+    err = np.array(err_all)
+    dt = float(sc.ts[1] - sc.ts[0])
+    k10 = int(round(TRANSIENT / dt))
+    above = err > CONVERGED_DEG * DEG
+    last = np.max(np.where(above, np.arange(err.shape[1])[None], -1), axis=1)
+    return {
+        "rmse": np.sqrt(np.mean(err**2, axis=1)),
+        "rmse10": np.sqrt(np.mean(err[:, k10:] ** 2, axis=1)),
+        "final": np.mean(err[:, -k10:], axis=1),
+        "t_conv": np.where(above[:, -1], np.inf, (last + 1) * dt),
+        "rms_err": np.sqrt(np.mean(err**2, axis=0)),
+        "us_per_step": 1e6 * elapsed / steps,
+    }
+
+
+@dataclasses.dataclass
+class EstimationStudy:
+    """What [``estimation_study``][ambient.experiments.estimation_study] measured: ``rows``
+    (the CSV's, one dict per estimator), ``summary`` (everything else, JSON-ready),
+    ``curves`` (per estimator: ``ts``, ``rms_err``, ``rms_sigma``, ``example_err``,
+    ``example_sigma``) and ``notes``."""
+
+    rows: list[dict]
+    summary: dict
+    curves: dict
+    notes: list[str]
+
+
+def _quantile(x, q: float) -> float:
+    # "higher": no interpolation, so a run that never converged (inf) gives inf, not NaN.
+    return float(np.percentile(x, q, method="higher"))
+
+
+def _fmt(v, digits: int = 4) -> str:
+    return "" if v is None or not np.isfinite(v) else f"{v:.{digits}g}"
+
+
+def estimation_study(
+    n: int = 1000,
+    *,
+    seed: int = 0,
+    n_large: int | None = None,
+    n_bias: int | None = None,
+    n_ahrs: int = 20,
+    duration: float = 100.0,
+    chunk: int = 100,
+    include_ahrs: bool | None = None,
+) -> EstimationStudy:
+    """Run the study: ``n`` benchmark runs and ``n_bias`` (default ``n``) bias runs per
+    estimator, ``n_large`` (default ``n``) runs from each large initial error (30, 90, 179 degrees, Haar) with and
+    without noise, and ``n_ahrs`` runs of the ``ahrs`` filters when the package is installed
+    (``include_ahrs=None``: when importable).
+    """
+    n_large = n if n_large is None else n_large
+    n_bias = n if n_bias is None else n_bias
+    include_ahrs = _ahrs_available() if include_ahrs is None else include_ahrs
+    notes: list[str] = []
+    plain, biased = estimators(), estimators(estimate_bias=True)
+    rows: list[dict] = []
+    curves: dict[str, dict[str, Any]] = {}
+    summary: dict[str, Any] = {"n": n, "n_large": n_large, "n_bias": n_bias, "seed": seed}
+    band = nees_band(n)
+    summary["nees_band_95"] = band
+    summary["converged_deg"] = CONVERGED_DEG
+    single = benchmark(jax.random.PRNGKey(seed), duration=duration)
+    bench_fn = functools.partial(benchmark, duration=duration)
+    bias_fn = functools.partial(bias_scenario, duration=duration)
+    large_fns = {
+        (angle, noise): functools.partial(
+            large_error_scenario, angle_deg=angle, noise=noise, duration=duration
+        )
+        for angle in LARGE_ERRORS
+        for noise in (True, False)
+    }
+    for name in ESTIMATORS:
+        est, est_b = plain[name], biased[name]
+        bench = run_batch(est, bench_fn, n, seed=seed, chunk=chunk)
+        bias = run_batch(est_b, bias_fn, n_bias, seed=seed + 1, chunk=chunk)
+        large = {}
+        for angle in LARGE_ERRORS:
+            for noise in (True, False):
+                st = run_batch(
+                    est,
+                    large_fns[angle, noise],
+                    n_large,
+                    seed=seed + 2,
+                    chunk=min(chunk, n_large),
+                )
+                label = (
+                    f"{'haar' if angle is None else int(angle)}_{'noise' if noise else 'clean'}"
+                )
+                large[label] = {
+                    "converged_fraction": float(
+                        np.mean(st.per_run["final"] < CONVERGED_DEG * DEG)
+                    ),
+                    "t_conv_median_s": _quantile(st.per_run["t_conv"], 50),
+                    "t_conv_p90_s": _quantile(st.per_run["t_conv"], 90),
+                }
+        k10 = int(round(TRANSIENT / (bench.ts[1] - bench.ts[0])))
+        has_cov = bool(np.all(np.isfinite(bench.mean_nees)))
+        nees = float(np.mean(bench.mean_nees[k10:])) if has_cov else None
+        us = time_single_run(est, single)
+        rows.append(
+            {
+                "estimator": name,
+                "rmse_deg": float(np.rad2deg(np.sqrt(np.mean(bench.per_run["rmse"] ** 2)))),
+                "rmse_after_10s_deg": float(
+                    np.rad2deg(np.sqrt(np.mean(bench.per_run["rmse10"] ** 2)))
+                ),
+                "nees_mean": nees,
+                "converged_from_179_deg": large["179_noise"]["converged_fraction"],
+                "us_per_update": us,
+            }
+        )
+        lo, hi = band
+        summary[name] = {
+            "us_per_update_batched": bench.us_per_step,
+            "nees_fraction_of_times_in_band_after_10s": (
+                float(np.mean((bench.mean_nees[k10:] > lo) & (bench.mean_nees[k10:] < hi)))
+                if has_cov
+                else None
+            ),
+            "drift_max": float(np.max(bench.per_run["drift_max"])),
+            "drift_max_after_10s": float(np.max(bench.per_run["drift_max10"])),
+            "bias_scenario_rmse_after_10s_deg": float(
+                np.rad2deg(np.sqrt(np.mean(bias.per_run["rmse10"] ** 2)))
+            ),
+            "bias_error_last_10s_deg_s": float(np.rad2deg(np.mean(bias.per_run["bias_final"]))),
+            "large_errors": large,
+        }
+        curves[name] = {
+            "ts": bench.ts,
+            "rms_err": bench.rms_err,
+            "rms_sigma": bench.rms_sigma if has_cov else None,
+            "example_err": bench.example_err,
+            "example_sigma": bench.example_sigma if has_cov else None,
+        }
+    if include_ahrs:
+        for name in AHRS_ESTIMATORS:
+            b = ahrs_runs(name, bench_fn, n_ahrs, seed=seed)
+            c = ahrs_runs(
+                name,
+                large_fns[179.0, True],
+                n_ahrs,
+                seed=seed + 2,
+            )
+            rows.append(
+                {
+                    "estimator": name,
+                    "rmse_deg": float(np.rad2deg(np.sqrt(np.mean(b["rmse"] ** 2)))),
+                    "rmse_after_10s_deg": float(np.rad2deg(np.sqrt(np.mean(b["rmse10"] ** 2)))),
+                    "nees_mean": None,
+                    "converged_from_179_deg": float(np.mean(c["final"] < CONVERGED_DEG * DEG)),
+                    "us_per_update": b["us_per_step"],
+                }
+            )
+            summary[name] = {"n": n_ahrs, "t_conv_179_median_s": _quantile(c["t_conv"], 50)}
+            curves[name] = {"ts": single.ts, "rms_err": b["rms_err"], "rms_sigma": None}
+        notes.append(f"ahrs_mahony and ahrs_ekf: {n_ahrs} runs each (Python loops), as shipped.")
+    else:
+        notes.append("ahrs_mahony and ahrs_ekf skipped: the ahrs package is not installed.")
+    summary["notes"] = notes
+    return EstimationStudy(rows, summary, curves, notes)
+
+
+def write_csv(study: EstimationStudy, path) -> Path:
+    """The study's table with the header ``CSV_HEADER``; an empty field where a column does not
+    apply."""
+    path = Path(path)
+    lines = [CSV_HEADER]
+    for r in study.rows:
+        lines.append(
+            ",".join(
+                [
+                    r["estimator"],
+                    _fmt(r["rmse_deg"]),
+                    _fmt(r["rmse_after_10s_deg"]),
+                    _fmt(r["nees_mean"]),
+                    _fmt(r["converged_from_179_deg"]),
+                    _fmt(r["us_per_update"], 3),
+                ]
+            )
+        )
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def plot_estimation(study: EstimationStudy):
+    """Attitude error against time per estimator: the RMS over the runs, one run, and for the
+    filters the RMS of their own ``3 sqrt(tr P)``. **Returns:** the ``Figure``."""
+    import matplotlib.pyplot as plt
+
+    names = list(study.curves)
+    cols = 2
+    rows = (len(names) + 1) // cols
+    fig, axes = plt.subplots(rows, cols, sharex=True, sharey=True, figsize=(10, 2.6 * rows + 0.6))
+    axes = np.atleast_1d(axes).ravel()
+    for ax, name in zip(axes, names, strict=False):
+        c = study.curves[name]
+        ts = np.asarray(c["ts"])
+        if c.get("example_err") is not None:
+            ax.semilogy(ts, np.rad2deg(c["example_err"]), color="0.6", lw=0.6, label="one run")
+        ax.semilogy(ts, np.rad2deg(c["rms_err"]), color="tab:blue", label="RMS over runs")
+        if c.get("rms_sigma") is not None:
+            ax.semilogy(
+                ts, 3 * np.rad2deg(c["rms_sigma"]), "--", color="tab:red", label=r"$3\sigma$ (RMS)"
+            )
+            if c.get("example_sigma") is not None:
+                ax.fill_between(
+                    ts, 1e-3, 3 * np.rad2deg(c["example_sigma"]), color="tab:red", alpha=0.1
+                )
+        ax.set_title(name)
+        ax.set_ylim(1e-1, 200)
+        ax.grid(True, which="both", alpha=0.3)
+    for ax in axes[len(names) :]:
+        ax.set_visible(False)
+    axes[0].legend(fontsize=8)
+    for ax in axes[-cols:]:
+        ax.set_xlabel("time $t$ [s]")
+    for ax in axes[::cols]:
+        ax.set_ylabel("attitude error [deg]")
+    fig.suptitle(f"UKF-M attitude benchmark, {study.summary['n']} runs per estimator")
+    fig.tight_layout()
+    return fig

@@ -1,0 +1,143 @@
+"""The PyPI package ``ahrs`` (its ``Mahony`` and ``EKF``), run as shipped on ambient's sensor
+data, for comparison with ambient's estimators.
+
+``ahrs`` is optional (``pip install "ambient-control[ahrs]"``); it is imported only when a
+function here is called. Its loops are Python, one sample at a time, so these adapters run one
+run at a time on NumPy arrays.
+
+**What the conversions needed** (read from ``ahrs`` 0.4's source):
+
+- Both filters hold a unit quaternion ``q = (w, x, y, z)`` (scalar first) whose
+  ``to_DCM()`` maps body to world, as ambient's ``R`` does: ``q`` is ``R`` through SciPy's
+  ``Rotation.as_quat`` reordered to scalar first.
+- ``ahrs.filters.Mahony.updateMARG`` expects the accelerometer to read the specific force
+  (``R^T (0, 0, 1)`` at rest, "up") and builds its magnetic reference from each sample as
+  ``(0, |h_xy|, h_z)``: magnetic north along its world ``+y`` (east-north-up). The benchmark's
+  world has gravity along ``-z`` and north along ``+x``, so: the accelerometer sample is
+  negated, and its world is ambient's turned by ``W = Rz(+90 deg)`` (north ``x -> y``), i.e.
+  ``q <-> W R``. Gyro in rad/s, directions in any units (it normalises).
+- ``ahrs.filters.EKF(frame="ENU")`` uses ``a_ref = (0, 0, -1)``: its accelerometer model is
+  the direction of gravity, as the benchmark's ``R^T g`` is, so no sign flip. Its magnetic
+  reference can be given as a vector: the benchmark's ``b / |b|`` in ambient's own world, so
+  no frame turn either. Its ``noises`` are variances: the gyro's ``gyro_std^2`` (rad/s)^2 and,
+  because it normalises the samples, ``(direction_std_i / |a_i|)^2``. Its covariance is
+  the 4x4 covariance of the quaternion's entries: ``P0`` in the body-frame angle maps to it
+  through ``dq/dtheta = q (x) (0, theta/2)``.
+- Both are run through their batch constructors (``gyr=, acc=, mag=, q0=``), which step
+  ``Q[t]`` from ``Q[t-1]`` with ``gyr[t]`` and then correct with ``acc[t]``, ``mag[t]``;
+  ambient passes the gyro stream shifted by one sample, so ``omega_m[t-1]`` meets ``y[t]`` as
+  in its own estimators.
+  ``Mahony.updateMARG`` skips the whole step (no correction) when the gyro sample is exactly
+  zero, which only noiseless data hit.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from .._estimation.sensors import (
+    SensorData,
+    SensorModel,
+    check_initial_estimate,
+    check_sensor_data,
+)
+
+#: ``Rz(+90 deg)``: ambient's benchmark world (north ``+x``) to ``ahrs.Mahony``'s (north ``+y``).
+W_MAHONY = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _ahrs() -> Any:
+    try:
+        import ahrs
+    except ImportError as e:  # pragma: no cover - depends on the environment
+        raise ImportError(
+            'ambient.interop.ahrs needs the ahrs package: pip install "ambient-control[ahrs]".'
+        ) from e
+    return ahrs
+
+
+def _quat(R) -> np.ndarray:
+    from scipy.spatial.transform import Rotation
+
+    x, y, z, w = Rotation.from_matrix(np.asarray(R)).as_quat()
+    return np.array([w, x, y, z])
+
+
+def _mat(q) -> np.ndarray:
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_quat([q[1], q[2], q[3], q[0]]).as_matrix()
+
+
+def _previous(gyro) -> np.ndarray:
+    """The gyro stream shifted by one sample: ``ahrs`` steps ``Q[t]`` from ``Q[t-1]`` with
+    ``gyr[t]``, and ambient's estimators with ``omega_m[t-1]``."""
+    return np.concatenate([gyro[:1], gyro[:-1]])
+
+
+def _inputs(data: SensorData, sensors: SensorModel, R0_hat, P0=None):
+    check_sensor_data(data, sensors)
+    if sensors.num_directions != 2:
+        from .._errors import ShapeError
+
+        raise ShapeError(
+            f"the ahrs filters fuse one accelerometer and one magnetometer; the sensors "
+            f"have {sensors.num_directions} directions."
+        )
+    R0, P0 = check_initial_estimate(R0_hat, P0)
+    return np.asarray(data.gyro), np.asarray(data.directions), np.asarray(R0), P0
+
+
+def ahrs_mahony(
+    data: SensorData, sensors: SensorModel, R0_hat, *, k_P: float = 1.0, k_I: float = 0.3
+) -> np.ndarray:
+    """``ahrs.filters.Mahony`` (MARG) on ``data``: the attitude estimates in ambient's frame,
+    shape ``(N+1, 3, 3)`` (module docstring for the conversions).
+
+    **Raises:** what [``AbstractAttitudeEstimator.run``][ambient.estimation.AbstractAttitudeEstimator.run]
+    raises for bad data or ``R0_hat``.
+    """
+    ahrs = _ahrs()
+    gyro, ys, R0, _ = _inputs(data, sensors, R0_hat)
+    f = ahrs.filters.Mahony(
+        gyr=_previous(gyro),
+        acc=-ys[:, 0],
+        mag=ys[:, 1],
+        frequency=1.0 / sensors.dt,
+        k_P=k_P,
+        k_I=k_I,
+        q0=_quat(W_MAHONY @ R0),
+    )
+    return np.einsum("ij,kjl->kil", W_MAHONY.T, np.array([_mat(q) for q in f.Q]))
+
+
+def ahrs_ekf(data: SensorData, sensors: SensorModel, R0_hat, P0=None) -> np.ndarray:
+    """``ahrs.filters.EKF`` (MARG, ``frame="ENU"``) on ``data``: the attitude estimates in
+    ambient's frame, shape ``(N+1, 3, 3)``. ``P0`` (default ``(10 deg)^2 I``, body-frame
+    angle) is mapped to the quaternion covariance it keeps.
+    """
+    ahrs = _ahrs()
+    gyro, ys, R0, P0 = _inputs(data, sensors, R0_hat, P0)
+    P0 = np.deg2rad(10.0) ** 2 * np.eye(3) if P0 is None else np.asarray(P0)
+    refs = np.asarray(sensors.references)
+    norms = np.linalg.norm(refs, axis=1)
+    var = (np.asarray(sensors.direction_std) / norms) ** 2
+    q = _quat(R0)
+    w, v = q[0], q[1:]
+    J = 0.5 * np.vstack([-v[None, :], w * np.eye(3) + np.array(
+        [[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]]
+    )])  # fmt: skip
+    f = ahrs.filters.EKF(
+        gyr=_previous(gyro),
+        acc=ys[:, 0],
+        mag=ys[:, 1],
+        q0=q,
+        frequency=1.0 / sensors.dt,
+        frame="ENU",
+        magnetic_ref=refs[1] / norms[1],
+        noises=[sensors.gyro_std**2, var[0], var[1]],
+        P=J @ P0 @ J.T + 1e-12 * np.eye(4),
+    )
+    return np.array([_mat(q) for q in f.Q])

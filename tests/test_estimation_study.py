@@ -1,0 +1,82 @@
+"""The estimation study end to end at a small size (the 1,000-run study is ``ambient reproduce
+estimation``), its batch rows against single runs, and the ahrs adapters' frame conversions."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import jax
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from ambient import estimation as est
+from ambient.cli.reproduce import reproduce_estimation
+from ambient.experiments import estimation as study
+
+HEADER = "estimator,rmse_deg,rmse_after_10s_deg,nees_mean,converged_from_179_deg,us_per_update"
+
+
+@pytest.fixture(scope="module")
+def written(tmp_path_factory):
+    out = tmp_path_factory.mktemp("estimation")
+    paths = reproduce_estimation(out, n=4, n_large=2, n_ahrs=1, duration=12.0, chunk=2)
+    return out, paths
+
+
+def test_reproduce_writes_the_table_the_issue_asks_for(written):
+    out, paths = written
+    assert [p.name for p in paths] == [
+        "estimation.png",
+        "estimation.csv",
+        "estimation_summary.json",
+    ]
+    text = (out / "estimation.csv").read_text().splitlines()
+    assert text[0] == HEADER
+    rows = {r["estimator"]: r for r in csv.DictReader(text)}
+    want = ["ambient_observer", "ambient_ekf", "mekf", "mahony"]
+    if study._ahrs_available():
+        want += ["ahrs_mahony", "ahrs_ekf"]
+    assert list(rows) == want
+    for name, r in rows.items():
+        filt = name in ("ambient_ekf", "mekf")
+        assert (r["nees_mean"] != "") == filt, name  # empty where it does not apply
+        assert 0 < float(r["rmse_after_10s_deg"]) < 20, (name, r)
+        assert 0 <= float(r["converged_from_179_deg"]) <= 1 and float(r["us_per_update"]) > 0
+    summary = json.loads((out / "estimation_summary.json").read_text())
+    assert summary["n"] == 4 and len(summary["nees_band_95"]) == 2
+    assert set(summary["ambient_observer"]["large_errors"]) == {
+        f"{a}_{z}" for a in ("30", "90", "179", "haar") for z in ("noise", "clean")
+    }
+    assert (out / "estimation.png").stat().st_size > 10_000
+
+
+def test_a_batch_row_is_its_single_run():
+    f = est.MEKF(est.benchmark_sensors())
+
+    def make(k):
+        return est.benchmark(k, duration=11.0)
+
+    st = study.run_batch(f, make, 4, seed=3, chunk=2)
+    key = jax.random.split(jax.random.PRNGKey(3), 4)[3]
+    one = study.run_errors(f, make(key))
+    err = np.asarray(one["err"])
+    np.testing.assert_allclose(st.per_run["rmse"][3], np.sqrt(np.mean(err**2)), rtol=1e-12)
+    # The NEES band of a mean of n chi2(3): the chi2(3n) quantiles over n.
+    lo, hi = study.nees_band(4)
+    assert abs(lo - 4.40379 / 4) < 1e-4 and abs(hi - 23.3367 / 4) < 1e-4
+
+
+def test_ahrs_adapters_get_the_frames_right():
+    pytest.importorskip("ahrs")
+    from ambient.interop.ahrs import ahrs_ekf, ahrs_mahony
+
+    sc = est.large_error_scenario(jax.random.PRNGKey(0), 0.0, noise=False, duration=10.0)
+    sc = jax.tree_util.tree_map(np.asarray, sc)
+    sensors = est.benchmark_sensors()
+    for fn, tol in ((ahrs_ekf, 1e-3), (ahrs_mahony, 0.2)):
+        R = fn(sc.data, sensors, sc.R[0])
+        err = Rotation.from_matrix(np.einsum("kji,kjl->kil", R, sc.R)).magnitude()
+        # From the truth without noise a wrong frame would turn the estimate by tens of degrees.
+        assert np.rad2deg(err).max() < tol, (fn.__name__, np.rad2deg(err).max())
