@@ -5,9 +5,10 @@ float64 is enabled on import.
 
 The root holds the generic API, in the order of the data path: model contract -> modified
 system -> linearization -> design -> controllers -> simulation -> batch -> report. Each model
-lives in its own namespace ([``ambient.rigid_body``][], [``ambient.spherical_pendulum``][],
-[``ambient.quadrotor``][]), and each manifold in its own module ([``ambient.so3``][],
-[``ambient.sphere``][]).
+is a package of its own and is imported from there only ([``ambient.rigid_body``][],
+[``ambient.spherical_pendulum``][], [``ambient.quadrotor``][]), and each manifold has its own
+module ([``ambient.so3``][], [``ambient.sphere``][]). The studies that ``ambient reproduce``
+runs are [``ambient.experiments``][] (imported on demand: ``from ambient import experiments``).
 """
 
 from . import _config  # noqa: F401  (enables float64 before anything else runs)
@@ -36,6 +37,9 @@ from ._core.controller import AbstractController as AbstractController
 from ._core.controller import AbstractStaticController as AbstractStaticController
 from ._core.layout import Component as Component
 from ._core.layout import StateLayout as StateLayout
+from ._core.manifold import AbstractManifold as AbstractManifold
+from ._core.manifold import LevelSet as LevelSet
+from ._core.manifold import Unconstrained as Unconstrained
 from ._core.system import AbstractSystem as AbstractSystem
 
 # linearization and design
@@ -62,18 +66,24 @@ from ._errors import AmbientWarning as AmbientWarning
 from ._errors import ArgumentError as ArgumentError
 from ._errors import ArgumentTypeError as ArgumentTypeError
 from ._errors import CovarianceError as CovarianceError
+from ._errors import FastPathWarning as FastPathWarning
+from ._errors import FileAccessError as FileAccessError
 from ._errors import GainConditionError as GainConditionError
+from ._errors import MissingDependencyError as MissingDependencyError
 from ._errors import NonFiniteError as NonFiniteError
 from ._errors import NotEquilibriumError as NotEquilibriumError
 from ._errors import NotOnManifoldError as NotOnManifoldError
 from ._errors import NotRegularError as NotRegularError
 from ._errors import NotStabilizableError as NotStabilizableError
+from ._errors import PolePlacementError as PolePlacementError
 from ._errors import ReferenceTrajectoryError as ReferenceTrajectoryError
 from ._errors import SampleRateError as SampleRateError
 from ._errors import ShapeError as ShapeError
 from ._errors import SimulationError as SimulationError
 from ._errors import SweepFileError as SweepFileError
 from ._errors import SweepMismatchError as SweepMismatchError
+from ._errors import SweepNotFoundError as SweepNotFoundError
+from ._errors import UnknownKeyError as UnknownKeyError
 from ._errors import UnstableStepError as UnstableStepError
 
 # simulation
@@ -83,6 +93,7 @@ from ._simulation.simulate import simulate as simulate
 from ._simulation.simulate import solve_closed_loop as solve_closed_loop
 from ._simulation.solvers import RK4 as RK4
 from ._simulation.stability import stable_step_limit as stable_step_limit
+from ._simulation.status import Status as Status
 from ._simulation.trajectory import Trajectory as Trajectory
 
 # the differentiable Monte-Carlo cost and gain tuning
@@ -101,5 +112,6 @@ from .manifolds import so3 as so3
 from .manifolds import sphere as sphere
 from .manifolds.sampling import sample_ball as sample_ball
 from .manifolds.sampling import sample_rotations as sample_rotations
+from .manifolds.so3_constraint import SO3Constraint as SO3Constraint
 
 __version__ = "0.1.0"

@@ -8,9 +8,63 @@ from __future__ import annotations
 
 import os
 from collections import deque
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
+from typing import TYPE_CHECKING
 
+import numpy as np
+from tqdm.auto import tqdm
+
+from .._errors import ArgumentTypeError, MissingDependencyError
 from .chunk import solve_chunk
+
+if TYPE_CHECKING:
+    from .plan import Plan
+    from .store import Store
+
+
+def run_plan(
+    plan: Plan,
+    chunks: dict[int, dict[str, np.ndarray]],
+    store: Store | None,
+    *,
+    client=None,
+    progress: bool | None = None,
+    on_chunk: Callable[[int, int], None] | None = None,
+) -> None:
+    """Compute every chunk of ``plan`` not yet in ``chunks`` (locally, or on the Dask
+    ``client``), adding each to ``chunks`` and writing it through ``store`` as it finishes,
+    then calling ``on_chunk(i, n_chunks)``; a progress bar over chunks unless ``progress`` is
+    ``False`` (``None``: only after 3 seconds)."""
+    n_chunks = plan.n_chunks
+    todo = [i for i in range(n_chunks) if i not in chunks]
+
+    def finish(i, out):
+        lo, hi = plan.bounds(i)
+        out = {key: v[: hi - lo] for key, v in out.items()}
+        if store is not None:
+            store.write_chunk(i, out, (lo, hi))
+        chunks[i] = out
+        bar.update(1)
+        if on_chunk is not None:
+            on_chunk(i, n_chunks)
+
+    bar = tqdm(
+        total=n_chunks,
+        initial=n_chunks - len(todo),
+        unit="chunk",
+        desc="sweep",
+        disable=progress is False,
+        delay=0.0 if progress else 3.0,
+    )
+    specs = [plan.chunk_spec(i) for i in todo]
+    try:
+        if client is None:
+            run_local(specs, todo, plan.block, finish)
+        else:
+            run_dask(client, specs, todo, plan.block, finish)
+    finally:
+        bar.close()
 
 
 def run_local(specs, todo, padded, finish):
@@ -34,11 +88,30 @@ def run_local(specs, todo, padded, finish):
             finish(j, future.result())
 
 
+def check_client(client) -> None:
+    """``client`` must be ``None``, a scheduler address (``str``) or a
+    ``dask.distributed.Client``; an [``ArgumentTypeError``][ambient.ArgumentTypeError] otherwise
+    (checked before anything runs, so a wrong object never fails halfway)."""
+    if client is None or isinstance(client, str):
+        return
+    try:
+        from dask.distributed import Client
+    except ImportError:  # pragma: no cover - depends on the environment
+        ok = False
+    else:
+        ok = isinstance(client, Client)
+    if not ok:
+        raise ArgumentTypeError(
+            f"client must be None, a scheduler address such as 'tcp://host:8786', or a "
+            f"dask.distributed.Client, got {type(client).__name__}."
+        )
+
+
 def run_dask(client, specs, todo, padded, finish):
     try:
         from dask.distributed import Client, as_completed
     except ImportError as e:  # pragma: no cover - depends on the environment
-        raise ImportError(
+        raise MissingDependencyError(
             "client=... needs dask.distributed: pip install 'ambient-control[dask]'."
         ) from e
     own = isinstance(client, str)

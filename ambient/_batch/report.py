@@ -5,12 +5,54 @@ interval, the worst final error and the slowest convergence. Plots live in [``am
 from __future__ import annotations
 
 import dataclasses
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import numpy as np
 
-if TYPE_CHECKING:
-    from .result import BatchResult
+from .._errors import ArgumentError
+from .._validate import check_choice, real_scalar
+
+
+class Summaries(Protocol):
+    """What a report reads of a sweep ([``BatchResult``][ambient.BatchResult] has it), so the
+    report does not import the result and the two modules form no circle. The masks are
+    boolean arrays of shape ``(N,)``, one per status."""
+
+    def __len__(self) -> int: ...
+
+    @property
+    def threshold(self) -> float: ...
+
+    @property
+    def max_drift(self) -> np.ndarray | None: ...
+
+    @property
+    def final_error(self) -> np.ndarray: ...
+
+    @property
+    def t_converged(self) -> np.ndarray: ...
+
+    @property
+    def converged(self) -> np.ndarray: ...
+
+    @property
+    def not_converged(self) -> np.ndarray: ...
+
+    @property
+    def diverged(self) -> np.ndarray: ...
+
+    @property
+    def non_finite(self) -> np.ndarray: ...
+
+    @property
+    def max_steps(self) -> np.ndarray: ...
+
+    @property
+    def left_manifold(self) -> np.ndarray: ...
+
+    @property
+    def failed(self) -> np.ndarray: ...
+
 
 _METHODS = ("wilson", "clopper-pearson")
 
@@ -27,13 +69,13 @@ def binomial_interval(
     **Returns:** ``(low, high)`` in ``[0, 1]``.
     """
     if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
-        raise ValueError(f"n must be a positive integer, got {n!r}.")
+        raise ArgumentError(f"n must be a positive integer, got {n!r}.")
     if isinstance(k, bool) or not isinstance(k, int | np.integer) or not 0 <= k <= n:
-        raise ValueError(f"k must be an integer in [0, n] = [0, {n}], got {k!r}.")
-    if not (0.0 < confidence < 1.0):
-        raise ValueError(f"confidence must lie strictly between 0 and 1, got {confidence!r}.")
-    if method not in _METHODS:
-        raise ValueError(f"method must be one of {list(_METHODS)}, got {method!r}.")
+        raise ArgumentError(f"k must be an integer in [0, n] = [0, {n}], got {k!r}.")
+    c = real_scalar("confidence", confidence, what="a number strictly between 0 and 1")
+    if not (0.0 < c < 1.0):
+        raise ArgumentError(f"confidence must lie strictly between 0 and 1, got {confidence!r}.")
+    check_choice("method", method, _METHODS)
     from scipy import stats  # lazy: scipy.stats costs ~0.5 s of every `import ambient`
 
     ci = stats.binomtest(int(k), int(n)).proportion_ci(
@@ -79,7 +121,7 @@ class VerificationReport:
     slowest_index: int
     threshold: float
     max_drift: float
-    result: BatchResult = dataclasses.field(repr=False, compare=False)
+    result: Summaries = dataclasses.field(repr=False, compare=False)
 
     def to_dict(self) -> dict:
         """The numbers of the report, JSON-serializable (``nan`` becomes ``None``)."""
@@ -107,7 +149,7 @@ class VerificationReport:
             )
         )
         lines = [
-            f"trajectories:  {self.n}  (converged {self.n_converged}, not converged "
+            f"trajectories:  {self.n}  (converged {self.n_converged}, not_converged "
             f"{self.n_not_converged}, {failures})",
             f"converged:     {self.fraction_converged:.4f}  ({level} {self.method} interval "
             f"[{lo:.4f}, {hi:.4f}]; error <= {self.threshold:g})",
@@ -137,7 +179,7 @@ class VerificationReport:
 
 
 def verification_report(
-    result: BatchResult, *, confidence: float = 0.95, method: str = "wilson"
+    result: Summaries, *, confidence: float = 0.95, method: str = "wilson"
 ) -> VerificationReport:
     """Summarize a sweep: the converged fraction with a ``confidence`` interval (``method``
     ``"wilson"`` or ``"clopper-pearson"``), the worst final error and the slowest

@@ -34,6 +34,8 @@ import jax.numpy as jnp
 import numpy as np
 from jax import lax
 
+from .._errors import FastPathWarning
+
 #: XLA:CPU options of the fast path's compilations (per compilation, not process-wide).
 #: Fast math lets LLVM contract multiply-adds and reassociate; NaN, infinity and division are
 #: honoured, so ``isfinite`` still flags diverged rows.
@@ -75,7 +77,7 @@ def enable_multi_output_fusion(*, quiet: bool = False) -> bool:
                 "enable_multi_output_fusion() came too late: JAX's CPU backend is already "
                 "running. Call it before the first JAX computation, or start Python with "
                 f"XLA_FLAGS=--xla_backend_extra_options={_FUSION}.",
-                RuntimeWarning,
+                FastPathWarning,
                 stacklevel=2,
             )
         return False
@@ -475,7 +477,7 @@ def warn_fallback(reason: str) -> None:
         warnings.warn(
             f"ambient's fast batch path does not support the primitive {reason!r} in this "
             "closed loop; using the standard path (same results, slower).",
-            RuntimeWarning,
+            FastPathWarning,
             stacklevel=4,
         )
 

@@ -30,8 +30,8 @@ from .._design.feedback import StateFeedback
 from .._design.linear_system import LinearSystem
 from .._design.lqr import lqr
 from .._design.lqr_grad import lqr_gain
-from .._errors import GainConditionError, ShapeError
-from .._validate import format_values
+from .._errors import ArgumentTypeError, GainConditionError, ShapeError
+from .._validate import check_symmetric_positive_definite, format_values, positive_int
 from .cost import MonteCarloCost
 
 # -- maps from unconstrained parameters onto constrained sets ---------------------------------
@@ -52,12 +52,9 @@ def spd_inverse(name: str, M, eps: float) -> np.ndarray:
     every eigenvalue above ``eps``.
     """
     M = np.asarray(M, dtype=np.float64)
-    eig = np.linalg.eigvalsh(0.5 * (M + M.T))
-    if np.max(np.abs(M - M.T)) > 1e-10 * max(1.0, np.max(np.abs(M))) or eig[0] <= eps:
-        raise GainConditionError(
-            f"{name} must be symmetric with eigenvalues > eps = {eps:g} to start the SPD "
-            f"parametrization L L^T + eps I; its eigenvalues are {format_values(eig)}."
-        )
+    check_symmetric_positive_definite(
+        name, M, above=eps, context="(to start the SPD parametrization L L^T + eps I)"
+    )
     return np.linalg.cholesky(0.5 * (M + M.T) - eps * np.eye(M.shape[0]))
 
 
@@ -205,7 +202,7 @@ class LQRWeights(Parametrization):
 
 def _state_feedback(controller) -> StateFeedback:
     if not isinstance(controller, StateFeedback):
-        raise TypeError(
+        raise ArgumentTypeError(
             f"LQRWeights tunes the gain of an ambient.StateFeedback, got "
             f"{type(controller).__name__}."
         )
@@ -282,10 +279,9 @@ def tune(
     seen.
 
     **Raises:** what the parametrization raises for starting gains outside its set;
-    ``ValueError`` for ``steps < 1``.
+    [``ArgumentError``][ambient.ArgumentError] for ``steps < 1``.
     """
-    if isinstance(steps, bool) or int(steps) != steps or steps < 1:
-        raise ValueError(f"steps must be a positive integer, got {steps!r}.")
+    steps = positive_int("steps", steps)
     opt = optax.adam(learning_rate) if optimizer is None else optimizer
     opt = optax.apply_if_finite(opt, max_consecutive_errors=10**9)
     theta = parametrization.init(system, controller)
@@ -293,7 +289,7 @@ def tune(
 
     losses, norms, thetas = [], [], []
     for k in range(int(steps) + 1):
-        loss, grads = _loss_and_grad(parametrization, system, controller, cost, theta)
+        loss, grads = loss_and_grad(parametrization, system, controller, cost, theta)
         loss = float(loss)
         losses.append(loss if np.isfinite(loss) else np.nan)
         norms.append(_norm(grads))
@@ -318,7 +314,7 @@ def _norm(tree) -> float:
     return float(np.sqrt(sum(np.sum(np.square(a)) for a in jax.tree_util.tree_leaves(tree))))
 
 
-def _loss_and_grad(parametrization, system, controller, cost, theta):
+def loss_and_grad(parametrization, system, controller, cost, theta):
     """``(J(theta), dJ/dtheta)``: the modules' gradient from the compiled
     [``MonteCarloCost.value_and_grad``][ambient.MonteCarloCost.value_and_grad] (shared with every
     other call on modules of this kind), pulled back through the parametrization, which runs

@@ -1,8 +1,8 @@
 """``ambient reproduce``: the paper's figures (and the drift comparison) as PNG and CSV files;
 ``quadrotor`` and ``quadrotor-montecarlo`` compare Lee's controller with the ambient designs.
 
-The experiments themselves are [``ambient.rigid_body``][]'s ``*_setup`` functions and
-[``ambient.quadrotor``][]'s ``run_case`` and ``monte_carlo_comparison``.
+The experiments themselves are [``ambient.experiments``][]: the ``*_setup`` functions,
+``run_case`` and ``monte_carlo_comparison``; this module writes their files.
 """
 
 from __future__ import annotations
@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from .._errors import UnknownKeyError
 from .._simulation.simulate import simulate
 from .._simulation.trajectory import Trajectory
 from ..experiments.paper import (
@@ -55,7 +56,9 @@ def reproduce(which: str, out: str | Path, *, n: int | None = None, seed: int = 
     from .. import plot
 
     if which not in EXPERIMENTS:
-        raise ValueError(f"Unknown experiment {which!r}; choose from {', '.join(EXPERIMENTS)}.")
+        raise UnknownKeyError(
+            f"Unknown experiment {which!r}; choose from {', '.join(EXPERIMENTS)}."
+        )
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     if which == "quadrotor":
@@ -197,7 +200,9 @@ def reproduce_quadrotor_monte_carlo(out: Path, *, n: int = 500, seed: int = 0) -
     ``.png``."""
     from .. import plot
     from ..experiments.montecarlo import (
+        ATTITUDE,
         CONTROLLER_LABELS,
+        PEAK_ROTOR,
         markdown_table,
         monte_carlo_comparison,
     )
@@ -225,12 +230,12 @@ def reproduce_quadrotor_monte_carlo(out: Path, *, n: int = 500, seed: int = 0) -
     per_run: dict[str, Any] = {}
     for (scenario, name), res in mc.results.items():
         key = f"{scenario}/{name}"
-        per_run[f"{key}/initial_angle"] = res.initial_distances["R"]
+        per_run[f"{key}/initial_angle"] = res.initial_distances[ATTITUDE]
         per_run[f"{key}/status"] = res.status
         per_run[f"{key}/t_recovered"] = res.t_converged
         per_run[f"{key}/final_err_x"] = res.final_metrics["err_x"]
         per_run[f"{key}/final_drift"] = res.final_metrics["drift"]
-        per_run[f"{key}/peak_rotor"] = res.peak_input_metrics["rotor_max"]
+        per_run[f"{key}/peak_rotor"] = res.peak_input_metrics[PEAK_ROTOR]
     npz = out / "quadrotor_montecarlo.npz"
     np.savez_compressed(npz, allow_pickle=False, **per_run)
     fig = plot_quadrotor_monte_carlo(

@@ -255,6 +255,76 @@ def _fmt(v, digits: int = 4) -> str:
     return "" if v is None or not np.isfinite(v) else f"{v:.{digits}g}"
 
 
+def _rms_deg(x) -> float:
+    return float(np.rad2deg(np.sqrt(np.mean(np.asarray(x) ** 2))))
+
+
+def _large_errors(est, fns, n_large: int, seed: int, chunk: int) -> dict:
+    out = {}
+    for (angle, noise), fn in fns.items():
+        st = run_batch(est, fn, n_large, seed=seed + 2, chunk=min(chunk, n_large))
+        label = f"{'haar' if angle is None else int(angle)}_{'noise' if noise else 'clean'}"
+        out[label] = {
+            "converged_fraction": float(np.mean(st.per_run["final"] < CONVERGED_DEG * DEG)),
+            "t_conv_median_s": _quantile(st.per_run["t_conv"], 50),
+            "t_conv_p90_s": _quantile(st.per_run["t_conv"], 90),
+        }
+    return out
+
+
+def _estimator_entry(name, est, est_b, fns, sizes, seed: int, chunk: int, single, band):
+    """One estimator's CSV row, summary entry and curves."""
+    n, n_bias, n_large = sizes
+    bench = run_batch(est, fns["bench"], n, seed=seed, chunk=chunk)
+    bias = run_batch(est_b, fns["bias"], n_bias, seed=seed + 1, chunk=chunk)
+    large = _large_errors(est, fns["large"], n_large, seed, chunk)
+    k10 = int(round(TRANSIENT / est.sensors.dt))
+    has_cov = bool(np.all(np.isfinite(bench.mean_nees)))
+    nees = bench.mean_nees[k10:]
+    row = {
+        "estimator": name,
+        "rmse_deg": _rms_deg(bench.per_run["rmse"]),
+        "rmse_after_10s_deg": _rms_deg(bench.per_run["rmse10"]),
+        "nees_mean": float(np.mean(nees)) if has_cov else None,
+        "converged_from_179_deg": large["179_noise"]["converged_fraction"],
+        "us_per_update": time_single_run(est, single),
+    }
+    entry = {
+        "us_per_update_batched": bench.us_per_step,
+        "nees_fraction_of_times_in_band_after_10s": (
+            float(np.mean((nees > band[0]) & (nees < band[1]))) if has_cov else None
+        ),
+        "drift_max": float(np.max(bench.per_run["drift_max"])),
+        "drift_max_after_10s": float(np.max(bench.per_run["drift_max10"])),
+        "bias_scenario_rmse_after_10s_deg": _rms_deg(bias.per_run["rmse10"]),
+        "bias_error_last_10s_deg_s": float(np.rad2deg(np.mean(bias.per_run["bias_final"]))),
+        "large_errors": large,
+    }
+    curve = {
+        "ts": bench.ts,
+        "rms_err": bench.rms_err,
+        "rms_sigma": bench.rms_sigma if has_cov else None,
+        "example_err": bench.example_err,
+        "example_sigma": bench.example_sigma if has_cov else None,
+    }
+    return row, entry, curve
+
+
+def _ahrs_entry(name, fns, n_ahrs: int, seed: int, ts):
+    b = ahrs_runs(name, fns["bench"], n_ahrs, seed=seed)
+    c = ahrs_runs(name, fns["large"][179.0, True], n_ahrs, seed=seed + 2)
+    row = {
+        "estimator": name,
+        "rmse_deg": _rms_deg(b["rmse"]),
+        "rmse_after_10s_deg": _rms_deg(b["rmse10"]),
+        "nees_mean": None,
+        "converged_from_179_deg": float(np.mean(c["final"] < CONVERGED_DEG * DEG)),
+        "us_per_update": b["us_per_step"],
+    }
+    entry = {"n": n_ahrs, "t_conv_179_median_s": _quantile(c["t_conv"], 50)}
+    return row, entry, {"ts": ts, "rms_err": b["rms_err"], "rms_sigma": None}
+
+
 def estimation_study(
     n: int = 1000,
     *,
@@ -267,118 +337,42 @@ def estimation_study(
     include_ahrs: bool | None = None,
 ) -> EstimationStudy:
     """Run the study: ``n`` benchmark runs and ``n_bias`` (default ``n``) bias runs per
-    estimator, ``n_large`` (default ``n``) runs from each large initial error (30, 90, 179 degrees, Haar) with and
-    without noise, and ``n_ahrs`` runs of the ``ahrs`` filters when the package is installed
-    (``include_ahrs=None``: when importable).
+    estimator, ``n_large`` (default ``n``) runs from each large initial error (30, 90, 179
+    degrees, Haar) with and without noise, and ``n_ahrs`` runs of the ``ahrs`` filters when the
+    package is installed (``include_ahrs=None``: when importable).
     """
-    n_large = n if n_large is None else n_large
-    n_bias = n if n_bias is None else n_bias
+    sizes = (n, n if n_bias is None else n_bias, n if n_large is None else n_large)
     include_ahrs = _ahrs_available() if include_ahrs is None else include_ahrs
-    notes: list[str] = []
     plain, biased = estimators(), estimators(estimate_bias=True)
+    band = nees_band(n)
+    summary: dict[str, Any] = {"n": n, "n_bias": sizes[1], "n_large": sizes[2], "seed": seed}
+    summary.update(nees_band_95=band, converged_deg=CONVERGED_DEG)
+    single = benchmark(jax.random.PRNGKey(seed), duration=duration)
+    fns = {
+        "bench": functools.partial(benchmark, duration=duration),
+        "bias": functools.partial(bias_scenario, duration=duration),
+        "large": {
+            (a, z): functools.partial(
+                large_error_scenario, angle_deg=a, noise=z, duration=duration
+            )
+            for a in LARGE_ERRORS
+            for z in (True, False)
+        },
+    }
     rows: list[dict] = []
     curves: dict[str, dict[str, Any]] = {}
-    summary: dict[str, Any] = {"n": n, "n_large": n_large, "n_bias": n_bias, "seed": seed}
-    band = nees_band(n)
-    summary["nees_band_95"] = band
-    summary["converged_deg"] = CONVERGED_DEG
-    single = benchmark(jax.random.PRNGKey(seed), duration=duration)
-    bench_fn = functools.partial(benchmark, duration=duration)
-    bias_fn = functools.partial(bias_scenario, duration=duration)
-    large_fns = {
-        (angle, noise): functools.partial(
-            large_error_scenario, angle_deg=angle, noise=noise, duration=duration
-        )
-        for angle in LARGE_ERRORS
-        for noise in (True, False)
-    }
     for name in ESTIMATORS:
-        est, est_b = plain[name], biased[name]
-        bench = run_batch(est, bench_fn, n, seed=seed, chunk=chunk)
-        bias = run_batch(est_b, bias_fn, n_bias, seed=seed + 1, chunk=chunk)
-        large = {}
-        for angle in LARGE_ERRORS:
-            for noise in (True, False):
-                st = run_batch(
-                    est,
-                    large_fns[angle, noise],
-                    n_large,
-                    seed=seed + 2,
-                    chunk=min(chunk, n_large),
-                )
-                label = (
-                    f"{'haar' if angle is None else int(angle)}_{'noise' if noise else 'clean'}"
-                )
-                large[label] = {
-                    "converged_fraction": float(
-                        np.mean(st.per_run["final"] < CONVERGED_DEG * DEG)
-                    ),
-                    "t_conv_median_s": _quantile(st.per_run["t_conv"], 50),
-                    "t_conv_p90_s": _quantile(st.per_run["t_conv"], 90),
-                }
-        k10 = int(round(TRANSIENT / (bench.ts[1] - bench.ts[0])))
-        has_cov = bool(np.all(np.isfinite(bench.mean_nees)))
-        nees = float(np.mean(bench.mean_nees[k10:])) if has_cov else None
-        us = time_single_run(est, single)
-        rows.append(
-            {
-                "estimator": name,
-                "rmse_deg": float(np.rad2deg(np.sqrt(np.mean(bench.per_run["rmse"] ** 2)))),
-                "rmse_after_10s_deg": float(
-                    np.rad2deg(np.sqrt(np.mean(bench.per_run["rmse10"] ** 2)))
-                ),
-                "nees_mean": nees,
-                "converged_from_179_deg": large["179_noise"]["converged_fraction"],
-                "us_per_update": us,
-            }
+        row, summary[name], curves[name] = _estimator_entry(
+            name, plain[name], biased[name], fns, sizes, seed, chunk, single, band
         )
-        lo, hi = band
-        summary[name] = {
-            "us_per_update_batched": bench.us_per_step,
-            "nees_fraction_of_times_in_band_after_10s": (
-                float(np.mean((bench.mean_nees[k10:] > lo) & (bench.mean_nees[k10:] < hi)))
-                if has_cov
-                else None
-            ),
-            "drift_max": float(np.max(bench.per_run["drift_max"])),
-            "drift_max_after_10s": float(np.max(bench.per_run["drift_max10"])),
-            "bias_scenario_rmse_after_10s_deg": float(
-                np.rad2deg(np.sqrt(np.mean(bias.per_run["rmse10"] ** 2)))
-            ),
-            "bias_error_last_10s_deg_s": float(np.rad2deg(np.mean(bias.per_run["bias_final"]))),
-            "large_errors": large,
-        }
-        curves[name] = {
-            "ts": bench.ts,
-            "rms_err": bench.rms_err,
-            "rms_sigma": bench.rms_sigma if has_cov else None,
-            "example_err": bench.example_err,
-            "example_sigma": bench.example_sigma if has_cov else None,
-        }
+        rows.append(row)
     if include_ahrs:
         for name in AHRS_ESTIMATORS:
-            b = ahrs_runs(name, bench_fn, n_ahrs, seed=seed)
-            c = ahrs_runs(
-                name,
-                large_fns[179.0, True],
-                n_ahrs,
-                seed=seed + 2,
-            )
-            rows.append(
-                {
-                    "estimator": name,
-                    "rmse_deg": float(np.rad2deg(np.sqrt(np.mean(b["rmse"] ** 2)))),
-                    "rmse_after_10s_deg": float(np.rad2deg(np.sqrt(np.mean(b["rmse10"] ** 2)))),
-                    "nees_mean": None,
-                    "converged_from_179_deg": float(np.mean(c["final"] < CONVERGED_DEG * DEG)),
-                    "us_per_update": b["us_per_step"],
-                }
-            )
-            summary[name] = {"n": n_ahrs, "t_conv_179_median_s": _quantile(c["t_conv"], 50)}
-            curves[name] = {"ts": single.ts, "rms_err": b["rms_err"], "rms_sigma": None}
-        notes.append(f"ahrs_mahony and ahrs_ekf: {n_ahrs} runs each (Python loops), as shipped.")
+            row, summary[name], curves[name] = _ahrs_entry(name, fns, n_ahrs, seed, single.ts)
+            rows.append(row)
+        notes = [f"ahrs_mahony and ahrs_ekf: {n_ahrs} runs each (Python loops), as shipped."]
     else:
-        notes.append("ahrs_mahony and ahrs_ekf skipped: the ahrs package is not installed.")
+        notes = ["ahrs_mahony and ahrs_ekf skipped: the ahrs package is not installed."]
     summary["notes"] = notes
     return EstimationStudy(rows, summary, curves, notes)
 

@@ -27,7 +27,9 @@ from .._batch.report import binomial_interval
 from .._batch.result import BatchResult
 from .._batch.sweep import simulate_batch
 from .._core.controller import AbstractController
+from .._errors import ArgumentError, UnknownKeyError
 from .._simulation.solvers import RK4
+from .._validate import positive_int, positive_number, random_key
 from ..manifolds.sampling import sample_ball, sample_rotations
 from ..quadrotor.design import hover_lqr, tracking_tvlqr
 from ..quadrotor.lee import LeeController
@@ -47,12 +49,16 @@ ANGLE_BINS = np.arange(0.0, 181.0, 30.0)
 CONTROLLERS = ("lee", "lqr", "tvlqr")
 CONTROLLER_LABELS = {"lee": "Lee", "lqr": "ambient LQR", "tvlqr": "ambient TV-LQR"}
 SCENARIOS = ("nominal", "rotor_limits", "mismatch", "k_e=0")
+#: The layout component whose initial distance is the initial attitude angle, and the input
+#: metric whose peak is the peak commanded rotor thrust (both the quadrotor's).
+ATTITUDE, PEAK_ROTOR = "R", "rotor_max"
 
 
 def sample_initial_states(key, n: int, *, rate_radius: float = RATE_RADIUS) -> np.ndarray:
     """``n`` states at rest at the origin with ``R`` uniform on SO(3) and ``Omega`` uniform
     in the ball of radius ``rate_radius`` (rad/s). **Returns:** shape ``(n, 18)``."""
-    k_R, k_W = jax.random.split(jax.random.PRNGKey(key) if isinstance(key, int) else key)
+    n = positive_int("n", n)
+    k_R, k_W = jax.random.split(random_key(key))
     Rs = jnp.asarray(sample_rotations(k_R, n))
     Ws = jnp.asarray(sample_ball(k_W, n, rate_radius))
     z = jnp.zeros(3)
@@ -62,9 +68,11 @@ def sample_initial_states(key, n: int, *, rate_radius: float = RATE_RADIUS) -> n
 def sample_mismatched_plants(key, n: int, spread: float = MISMATCH, **kwargs) -> list[Quadrotor]:
     """``n`` plants whose mass and principal moments are Lee's times independent factors uniform in
     ``[1 - spread, 1 + spread]``; ``kwargs`` go to [``Quadrotor``][ambient.quadrotor.Quadrotor]."""
-    if not (0 <= spread < 1):
-        raise ValueError(f"spread must lie in [0, 1), got {spread!r}.")
-    k = jax.random.PRNGKey(key) if isinstance(key, int) else key
+    spread = positive_number("spread", spread, allow_zero=True, what="a number in [0, 1)")
+    if not spread < 1:
+        raise ArgumentError(f"spread must lie in [0, 1), got {spread!r}.")
+    n = positive_int("n", n)
+    k = random_key(key)
     f = np.asarray(jax.random.uniform(k, (n, 4), minval=1 - spread, maxval=1 + spread))
     moments = np.diag(LEE_INERTIA)
     return [Quadrotor(LEE_MASS * fi[0], np.diag(moments * fi[1:]), **kwargs) for fi in f]
@@ -83,7 +91,7 @@ def hover_controllers(model: Quadrotor, names=CONTROLLERS) -> dict:
         elif name == "tvlqr":
             out[name] = tracking_tvlqr(model, ref, (0.0, TVLQR_HORIZON))
         else:
-            raise ValueError(f"Unknown controller {name!r}; choose from {list(CONTROLLERS)}.")
+            raise UnknownKeyError(f"Unknown controller {name!r}; choose from {list(CONTROLLERS)}.")
     return out
 
 
@@ -96,7 +104,7 @@ def _plants(scenario: str, n: int, seed: int):
         return sample_mismatched_plants(seed + 1, n)
     if scenario == "k_e=0":
         return Quadrotor(k_e=0.0)
-    raise ValueError(f"Unknown scenario {scenario!r}; choose from {list(SCENARIOS)}.")
+    raise UnknownKeyError(f"Unknown scenario {scenario!r}; choose from {list(SCENARIOS)}.")
 
 
 def median_interval(values, confidence: float = 0.95) -> tuple[float, float, float]:
@@ -144,7 +152,7 @@ def summarize(scenario: str, controller: str, result: BatchResult) -> MonteCarlo
     k = int(result.converged.sum())
     alive = ~result.diverged
     t_med, t_lo, t_hi = median_interval(result.t_converged[result.converged])
-    peak = result.peak_input_metrics["rotor_max"][alive]
+    peak = result.peak_input_metrics[PEAK_ROTOR][alive]
     p_med, p_lo, p_hi = median_interval(peak)
     neg = result.peak_input_metrics["rotor_below_zero"]
     drift = result.final_metrics["drift"][alive]
@@ -167,7 +175,7 @@ def summarize(scenario: str, controller: str, result: BatchResult) -> MonteCarlo
 def recovered_by_angle(result: BatchResult, bins=ANGLE_BINS) -> np.ndarray:
     """Per initial-angle bin (degrees, edges ``bins``): ``(n, recovered fraction, low,
     high)``, shape ``(len(bins) - 1, 4)``."""
-    angle = np.degrees(result.initial_distances["R"])
+    angle = np.degrees(result.initial_distances[ATTITUDE])
     idx = np.clip(np.digitize(angle, bins) - 1, 0, len(bins) - 2)
     out = np.full((len(bins) - 1, 4), np.nan)
     for b in range(len(bins) - 1):
@@ -216,9 +224,7 @@ def monte_carlo_comparison(
 
     **Returns:** a [``MonteCarloComparison``][ambient.experiments.MonteCarloComparison].
     """
-    if isinstance(n, bool) or int(n) != n or n < 1:
-        raise ValueError(f"n must be a positive integer, got {n!r}.")
-    n = int(n)
+    n = positive_int("n", n)
     x0s = sample_initial_states(seed, n, rate_radius=rate_radius)
     ts = np.linspace(0.0, float(t1), int(save_points))
     ctrls = hover_controllers(Quadrotor(), controllers)

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from .._errors import ArgumentError, ArgumentTypeError
+from .._errors import ArgumentError, ArgumentTypeError, FileAccessError, MissingDependencyError
 from ..rigid_body import control as rb
 from ..rigid_body.model import RigidBody
 from ..rigid_body.reference import paper_reference
@@ -139,8 +139,9 @@ def _coerce(key: str, value, source: str):
 def load_config(path: str | Path) -> dict[str, Any]:
     """Read a sweep configuration from a TOML file: a flat table of known option names.
 
-    **Raises:** ``ValueError`` with a one-line message for a syntax error, an unknown key or
-    a value of the wrong type; ``OSError`` when the file cannot be read.
+    **Raises:** [``ArgumentError``][ambient.ArgumentError] with a one-line message for a syntax
+    error, an unknown key or a value of the wrong type;
+    [``FileAccessError``][ambient.FileAccessError] (an ``OSError``) when the file cannot be read.
     """
     path = Path(path)
     try:
@@ -149,7 +150,7 @@ def load_config(path: str | Path) -> dict[str, Any]:
     except tomllib.TOMLDecodeError as e:
         raise ArgumentError(f"{path}: invalid TOML: {e}") from None
     except OSError as e:
-        raise OSError(f"cannot read the config file {path}: {e.strerror}") from None
+        raise FileAccessError(f"cannot read the config file {path}: {e.strerror}") from None
     unknown = sorted(set(data) - set(OPTIONS))
     if unknown:
         raise ArgumentError(
@@ -250,7 +251,7 @@ def run_options(o: Mapping[str, Any], progress: bool | None):
         try:
             import dask.distributed  # noqa: F401
         except ImportError:
-            raise ValueError(
+            raise MissingDependencyError(
                 "'dask' needs dask.distributed: pip install 'ambient-control[dask]'."
             ) from None
     system, controller = _build(o)

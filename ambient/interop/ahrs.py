@@ -37,6 +37,7 @@ from typing import Any
 
 import numpy as np
 
+from .._errors import MissingDependencyError, ShapeError
 from .._estimation.sensors import (
     SensorData,
     SensorModel,
@@ -52,7 +53,7 @@ def _ahrs() -> Any:
     try:
         import ahrs
     except ImportError as e:  # pragma: no cover - depends on the environment
-        raise ImportError(
+        raise MissingDependencyError(
             'ambient.interop.ahrs needs the ahrs package: pip install "ambient-control[ahrs]".'
         ) from e
     return ahrs
@@ -80,8 +81,6 @@ def _previous(gyro) -> np.ndarray:
 def _inputs(data: SensorData, sensors: SensorModel, R0_hat, P0=None):
     check_sensor_data(data, sensors)
     if sensors.num_directions != 2:
-        from .._errors import ShapeError
-
         raise ShapeError(
             f"the ahrs filters fuse one accelerometer and one magnetometer; the sensors "
             f"have {sensors.num_directions} directions."
