@@ -3,6 +3,12 @@
 A controller may carry an internal state ``z`` (an integrator, say) of shape ``(p,)``,
 integrated alongside the plant: ``u = controller(t, x, z)``, ``dz/dt = state_rate(t, x, z)``.
 Static controllers have ``p = 0``.
+
+A sampled-data controller ([``AbstractSampledController``][ambient.AbstractSampledController]:
+a digital loop, sensors sampled at a fixed rate, an estimator updated at the samples, a
+zero-order hold) also states its sample period and a discrete update of ``z``, which the solve
+core applies at ``ts[0] + k * period`` (``k = 0, 1, ...``) on a fixed step that divides the
+period.
 """
 
 from __future__ import annotations
@@ -50,3 +56,25 @@ class AbstractStaticController(AbstractController):
 
     def state_rate(self, t, x, z):
         return jnp.zeros(0)
+
+
+class AbstractSampledController(AbstractController):
+    """A controller whose state ``z`` also jumps at sample times ``ts[0] + k * period``
+    (``k = 0, 1, ...``): ``z <- discrete_update(t_k, x, z)``, between them ``dz/dt =
+    state_rate``. The solve core integrates it on a fixed step that divides the period."""
+
+    @abc.abstractmethod
+    def sample_period(self) -> float:
+        """The period of the discrete updates, s (a static Python float)."""
+
+    @abc.abstractmethod
+    def discrete_update(self, t, x: jax.Array, z: jax.Array) -> jax.Array:
+        """The controller state just after the sample at time ``t`` (plant state ``x``,
+        state ``z`` just before), shape ``(p,)``."""
+
+
+def sample_period(controller: AbstractController) -> float | None:
+    """The sample period of a sampled-data controller, ``None`` for a continuous-time one."""
+    if isinstance(controller, AbstractSampledController):
+        return controller.sample_period()
+    return None
