@@ -24,6 +24,7 @@ import jax.numpy as jnp
 
 from ..manifolds import so3
 from .base import AbstractAttitudeEstimator, EstimatorState, direction_noise, joseph_update
+from .linalg import spd_solve
 from .observer import rk4_step
 from .process import AttitudeKinematics
 from .sensors import SensorModel
@@ -93,7 +94,7 @@ class AmbientEKF(AbstractAttitudeEstimator):
         H = jax.jacfwd(self.measurement)(x_pred)
         Rm = direction_noise(self.sensors)
         S = H @ P @ H.T + Rm
-        K = jnp.linalg.solve(S, H @ P).T
+        K = spd_solve(S, H @ P).T
         x_new = x_pred + K @ (directions.reshape(-1) - self.measurement(x_pred))
         R, b = self._unpack(x_new)
         return EstimatorState(R, b, joseph_update(P, H, K, Rm))
@@ -102,7 +103,7 @@ class AmbientEKF(AbstractAttitudeEstimator):
         """The tangent block of ``P`` in the body-frame error: ``T^+ P_RR T^+T`` with
         ``T = vec(R_hat hat(e_i))``, shape ``(3, 3)``."""
         T = tangent_basis(state.R)
-        Tp = jnp.linalg.pinv(T)
+        Tp = spd_solve(T.T @ T, T.T)  # the pseudo-inverse of the full-rank T
         return Tp @ state.P[:9, :9] @ Tp.T
 
     def normal_variance(self, state: EstimatorState) -> jax.Array:

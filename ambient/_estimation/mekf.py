@@ -11,6 +11,7 @@ import jax.numpy as jnp
 
 from ..manifolds import so3
 from .base import AbstractAttitudeEstimator, EstimatorState, direction_noise, joseph_update
+from .linalg import spd_solve
 from .sensors import SensorModel
 
 
@@ -57,7 +58,7 @@ class MEKF(AbstractAttitudeEstimator):
         H = jnp.concatenate([jax.vmap(so3.hat)(h).reshape(-1, 3), jnp.zeros((h.size, m - 3))], 1)
         Rm = direction_noise(self.sensors)
         S = H @ P @ H.T + Rm
-        K = jnp.linalg.solve(S, H @ P).T
+        K = spd_solve(S, H @ P).T
         dx = K @ (directions - h).reshape(-1)
         P = joseph_update(P, H, K, Rm)
         b = state.b + dx[3:] if self.estimate_bias else state.b

@@ -24,6 +24,7 @@ from scipy.stats import chi2
 
 from .._estimation.base import AbstractAttitudeEstimator
 from .._estimation.ekf import AmbientEKF
+from .._estimation.linalg import polar3, spd_solve
 from .._estimation.mahony import Mahony
 from .._estimation.mekf import MEKF
 from .._estimation.observer import AmbientObserver
@@ -59,13 +60,14 @@ def estimators(
 
 def run_errors(estimator: AbstractAttitudeEstimator, sc: Scenario) -> dict[str, jax.Array]:
     """One run's error series, each shape ``(N+1,)``: ``err`` (rad, the angle of
-    ``project(R_hat)^T R``), ``nees`` (NaN for an observer), ``sigma`` (``sqrt(tr P)``, rad),
+    ``polar(R_hat)^T R``), ``nees`` (NaN for an observer), ``sigma`` (``sqrt(tr P)``, rad),
     ``bias_err`` (``|b_hat - b|``, rad/s) and ``drift`` (``||R_hat^T R_hat - I||``)."""
     e = estimator.run(sc.data, sc.R0_hat, sc.P0)
 
     def at(R_hat, P, R):
-        th = so3.log(so3.project(R_hat).T @ R, tol=None)
-        return th, th @ jnp.linalg.solve(P, th), jnp.sqrt(jnp.trace(P))
+        th = so3.log(polar3(R_hat).T @ R, tol=None)
+        nees = th @ spd_solve(P, th)  # NaN for an observer's NaN P
+        return th, nees, jnp.sqrt(jnp.trace(P))
 
     th, nees, sigma = jax.vmap(at)(e.R_hat, e.P, sc.R)
     return {
