@@ -37,6 +37,7 @@ nav:
       - Your own manifold: tutorials/custom-manifold.md
       - Design on the rigid body: tutorials/rigid-body-design.md
       - Monte-Carlo verification: tutorials/monte-carlo.md
+      - Attitude estimation: tutorials/estimation.md
   - API reference:
       - ambient: api/ambient.md
       - ambient.rigid_body: api/rigid_body.md

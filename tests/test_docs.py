@@ -144,12 +144,28 @@ def _monte_carlo(ns, out):
     assert ns["mismatch"].report().n == 64
 
 
+def _estimation(ns, out):
+    text = "".join(out)
+    # The error system's linearization: six normal modes at -2 k_e, three tangent at 0.
+    eig = np.sort(np.linalg.eigvals(ns["design"].linearization.A).real)
+    np.testing.assert_allclose(eig, [-2.0] * 6 + [0.0] * 3, atol=1e-9)
+    assert np.all(ns["design"].poles.real < 0)
+    Gamma = ns["Gamma"]
+    assert np.abs(Gamma + Gamma.transpose(0, 2, 1)).max() < 1e-9 * np.abs(Gamma).max()
+    assert "k_e = 0: NotStabilizableError" in text
+    # One run: the ambient EKF close to the MEKF, the observer on SO(3) to 1e-6.
+    rmse, drift = ns["rmse"], ns["drift"]
+    assert rmse["ambient EKF"] < 1.25 * rmse["MEKF"] and rmse["MEKF"] < 3.0
+    assert drift["ambient observer"] < 1e-6 and drift["MEKF"] < 1e-12
+
+
 CHECKS = {
     "index.md": _getting_started,
     "method.md": _method,
     "tutorials/custom-manifold.md": _custom_manifold,
     "tutorials/rigid-body-design.md": _rigid_body_design,
     "tutorials/monte-carlo.md": _monte_carlo,
+    "tutorials/estimation.md": _estimation,
 }
 
 
