@@ -32,6 +32,7 @@ from .._errors import (
     SweepFileError,
     SweepNotFoundError,
 )
+from .._simulation.fixed_step import on_grid
 from .._simulation.options import SolveOptions
 from .._simulation.scalarize import multi_output_fusion_enabled
 from .._simulation.stability import check_initial_states
@@ -192,7 +193,7 @@ def simulate_batch(
         system=systems,
         controller=controllers,
         ts=ts,
-        integrator=opts.integrator(),
+        integrator=on_grid(opts.integrator(), ts),
         threshold=jnp.asarray(threshold, dtype=jnp.float64),
         drift_bound=opts.drift_bound,
         converge_on=converge_on,

@@ -17,6 +17,7 @@ import jax.numpy as jnp
 
 from .._core.controller import AbstractController
 from .._core.system import AbstractSystem
+from . import fixed_step as _fixed_step
 from . import scalarize as _scalarize
 from .status import SUCCESS, solver_code
 
@@ -33,6 +34,9 @@ class Integrator(eqx.Module):
     dt0: float | jax.Array | None
     max_steps: int = eqx.field(static=True)
     adjoint: diffrax.AbstractAdjoint | None = None
+    # k steps of dt0 per save interval: the lean fixed-step path (fixed_step.py); set by
+    # ``solve`` or ``fixed_step.on_grid`` from concrete ts and dt0, None for diffeqsolve.
+    steps_per_save: int | None = eqx.field(static=True, default=None)
 
 
 class Solution(NamedTuple):
@@ -85,6 +89,7 @@ def solve(
     with a primitive the transform lacks runs the standard path instead, with one warning per
     reason.
     """
+    integrator = _fixed_step.on_grid(integrator, ts)
     if scalarized:
         try:
             return _integrate(system, controller, x0, ts, integrator, True)
@@ -102,6 +107,11 @@ def _integrate(system, controller, x0, ts, integrator: Integrator, scalarized: b
         term, y_init, stack = _scalarize.scalarized_term(field, y0, ts.dtype)
     else:
         term, y_init, stack = diffrax.ODETerm(lambda t, y, args: field(t, y)), y0, _same
+    if integrator.steps_per_save is not None:
+        ys, n_steps = _fixed_step.integrate(
+            term, integrator.solver, ts, integrator.dt0, y_init, integrator.steps_per_save
+        )
+        return _solution(controller, ts, stack(ys), n, jnp.asarray(SUCCESS), n_steps)
     adjoint = integrator.adjoint
     sol = diffrax.diffeqsolve(
         term,
@@ -116,10 +126,15 @@ def _integrate(system, controller, x0, ts, integrator: Integrator, scalarized: b
         throw=False,
         adjoint=diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint,
     )
-    ys = stack(sol.ys)  # (T, n + p)
-    xs, zs = ys[:, :n], ys[:, n:]
+    return _solution(
+        controller, ts, stack(sol.ys), n, solver_code(sol.result), sol.stats["num_steps"]
+    )
+
+
+def _solution(controller, ts, ys, n, code, n_steps) -> Solution:
+    xs, zs = ys[:, :n], ys[:, n:]  # ys: (T, n + p)
     us = jax.vmap(controller)(ts, xs, zs)
-    return Solution(xs, zs, us, solver_code(sol.result), sol.stats["num_steps"])
+    return Solution(xs, zs, us, code, jnp.asarray(n_steps))
 
 
 def _same(ys):
