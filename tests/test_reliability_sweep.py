@@ -59,6 +59,9 @@ def test_sampled_rows_do_not_depend_on_the_chunks(reference):
     # so rows are drawn in fixed blocks).
     split = np.concatenate([STATES.rows(0, 3), STATES.rows(3, 7), STATES.rows(7, N)])
     np.testing.assert_array_equal(split, reference.x0)
+    # The last chunk is padded to the chunk size with its last row (one shape, one compilation).
+    last = STATES.rows(12, N, CHUNK)
+    np.testing.assert_array_equal(last, reference.x0[[12, 13, 14, 15, 15, 15]])
     _same(_run(x0s=reference.x0), reference)  # the same states given as an array
     # Uniform on SO(3) x ball: every R is a rotation, every |Omega| <= 0.5.
     R = reference.x0[:, :9].reshape(-1, 3, 3)

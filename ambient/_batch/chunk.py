@@ -8,7 +8,6 @@ The orchestration (chunks, files, resume, Dask) is [``ambient.simulate_batch``][
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Sequence
 from typing import Any
 
@@ -20,6 +19,7 @@ import numpy as np
 from .._core.controller import AbstractController
 from .._core.system import AbstractSystem
 from .._errors import ArgumentError
+from .._simulation.compile import LEAN_COMPILER_OPTIONS, filter_jit
 from .._simulation.scalarize import FAST_COMPILER_OPTIONS
 from .._simulation.solve import Integrator, solve
 from .._simulation.status import CONVERGED, NOT_CONVERGED, SUCCESS, batch_names, classify
@@ -166,11 +166,10 @@ def _solve_chunk(spec: BatchSpec, x0s):
 
 
 _solve_chunk_jit = eqx.filter_jit(_solve_chunk)
-
-
-@functools.partial(jax.jit, static_argnums=0, compiler_options=FAST_COMPILER_OPTIONS)
-def _solve_chunk_fast_jit(static: BatchSpec, dynamic: BatchSpec, x0s):
-    return _solve_chunk(eqx.combine(dynamic, static), x0s)
+_solve_chunk_lean_jit = filter_jit(_solve_chunk, LEAN_COMPILER_OPTIONS)
+_solve_chunk_fast_jit = filter_jit(
+    _solve_chunk, {**LEAN_COMPILER_OPTIONS, **FAST_COMPILER_OPTIONS}
+)
 
 
 def solve_chunk(spec: BatchSpec, x0s) -> dict[str, np.ndarray]:
@@ -178,10 +177,10 @@ def solve_chunk(spec: BatchSpec, x0s) -> dict[str, np.ndarray]:
     leading axis ``B``. Compiles once per chunk size ``B``."""
     x0s = jnp.asarray(x0s, dtype=jnp.float64)
     if spec.fast:
-        dynamic, static = eqx.partition(spec, eqx.is_array)
-        out = _solve_chunk_fast_jit(static, dynamic, x0s)
-    else:
-        out = _solve_chunk_jit(spec, x0s)
+        run = _solve_chunk_fast_jit
+    else:  # the lean fixed-step path with its own compiler options (compile.py)
+        run = _solve_chunk_jit if spec.integrator.steps_per_save is None else _solve_chunk_lean_jit
+    out = run(spec, x0s)
     out = {k: np.asarray(v) for k, v in out.items()}
     out["status"] = batch_names(out["status"])  # names as they leave the computation
     return out

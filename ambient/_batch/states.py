@@ -63,12 +63,13 @@ class SampledStates:
         return tuple(getattr(out, "shape", ()))
 
     def rows(self, lo: int, hi: int, pad_to: int | None = None) -> np.ndarray:
-        """Rows ``lo:hi``, shape ``(hi - lo, state_dim)``.
+        """Rows ``lo:hi``, shape ``(hi - lo, state_dim)``, or ``(pad_to, state_dim)`` with the
+        last row repeated when ``pad_to > hi - lo`` (a sweep's last chunk, so that every chunk
+        has one shape and one compilation).
 
         They are drawn in blocks of ``BLOCK`` rows aligned on multiples of ``BLOCK``, by one
         compiled program: XLA's results can differ in the last bit between batch sizes, so
         a row is always computed in the same block at the same place, whatever the chunks.
-        (``pad_to`` is accepted for the callers that pad chunks; the cut happens here.)
         """
         first, last = lo // BLOCK, -(-hi // BLOCK)
         blocks = [
@@ -82,7 +83,10 @@ class SampledStates:
                 f"{shape_str(out.shape[1:])}."
             )
         start = lo - first * BLOCK
-        return out[start : start + hi - lo]
+        out = out[start : start + hi - lo]
+        if pad_to is not None and pad_to > hi - lo:
+            out = np.concatenate([out, np.repeat(out[-1:], pad_to - (hi - lo), axis=0)])
+        return out
 
     def fingerprint(self, notes: list[str]) -> dict:
         """What identifies these states in a sweep's manifest."""

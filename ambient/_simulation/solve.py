@@ -17,6 +17,7 @@ import jax.numpy as jnp
 
 from .._core.controller import AbstractController, AbstractSampledController, sample_period
 from .._core.system import AbstractSystem
+from . import compile as _compile
 from . import fixed_step as _fixed_step
 from . import scalarize as _scalarize
 from .sampled import SampledSolver, check_sampling
@@ -102,7 +103,11 @@ def solve(
             return _integrate(system, controller, x0, ts, integrator, True)
         except _scalarize.Unsupported as e:
             _scalarize.warn_fallback(str(e))
-    return _integrate_jit(system, controller, x0, ts, integrator, False)
+    if integrator.steps_per_save is None or sample_period(controller) is not None:
+        return _integrate_jit(system, controller, x0, ts, integrator, False)
+    if isinstance(x0, jax.core.Tracer):  # inside a caller's trace, which compiles it
+        return _integrate(system, controller, x0, ts, integrator, False)
+    return _integrate_lean_jit(system, controller, x0, ts, integrator, False)
 
 
 def _integrate(system, controller, x0, ts, integrator: Integrator, scalarized: bool):
@@ -154,3 +159,4 @@ def _same(ys):
 
 
 _integrate_jit = eqx.filter_jit(_integrate)
+_integrate_lean_jit = _compile.filter_jit(_integrate, _compile.LEAN_COMPILER_OPTIONS)
