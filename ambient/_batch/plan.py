@@ -20,7 +20,7 @@ import numpy as np
 from .._core.controller import AbstractController
 from .._core.system import AbstractSystem
 from .._errors import ArgumentError, ArgumentTypeError, ShapeError
-from .._simulation.fixed_step import on_grid
+from .._simulation.fixed_step import default_fast, on_grid
 from .._simulation.options import SolveOptions
 from .._simulation.scalarize import multi_output_fusion_enabled
 from .._simulation.stability import check_initial_states
@@ -185,7 +185,7 @@ def plan_sweep(
         history=history,
         system_batched=n_systems > 0,
         controller_batched=n_controllers > 0,
-        fast=_use_fast(fast, options),
+        fast=_use_fast(fast, options, n, ts),
     )
     plan = Plan(systems, controllers, states, ts, options, threshold, converge_on, history,
                 size, spec)  # fmt: skip
@@ -203,11 +203,10 @@ def check_callbacks(on_chunk: Callable | None, progress, client) -> None:
         raise ArgumentTypeError(f"on_chunk must be callable or None, got {describe(on_chunk)}.")
 
 
-def _use_fast(fast: bool | None, opts: SolveOptions) -> bool:
-    # By default only where it pays at once: with multi-output fusion the fast path compiles
-    # about as quickly as the standard one; without it, compilation takes about twice as long.
+def _use_fast(fast: bool | None, opts: SolveOptions, n: int, ts) -> bool:
+    # By default where it pays, compilation counted (fixed_step.default_fast).
     if fast is None:
-        return opts.dt is not None and multi_output_fusion_enabled()
+        return default_fast(opts.dt, n, ts, multi_output_fusion_enabled())
     return bool(check_optional_bool("fast", fast))
 
 

@@ -95,13 +95,14 @@ def simulate_batch(
       has been stored (not for chunks loaded on resume).
     - ``fast``: the fast path (``ambient/_simulation/scalarize.py``): the same per-trajectory closed
       loop with its small arrays held as scalars and the state as a tuple of rows, compiled
-      with fast math (NaN and infinity honoured); 2-3x faster per trajectory, but without
-      XLA's multi-output fusion its compilation takes about twice as long. ``None``
-      (default): on for fixed steps (``dt`` given) in a process with multi-output fusion
-      ([``ambient.enable_multi_output_fusion``][]; the ``ambient`` program has it), where it
-      is about twice as fast again and compiles as quickly; off otherwise. A closed loop
-      with a primitive it cannot scalarize runs the standard path, with one warning. Results
-      agree with ``fast=False`` to rounding (about 1e-13 here).
+      with fast math (NaN and infinity honoured); 2-3x faster per trajectory. ``None``
+      (default): on for fixed steps (``dt`` given) from ``N`` times the steps of one run
+      of 1,000,000 on (``FAST_FROM_TRAJECTORY_STEPS``, where its quicker steps repay its
+      compilation), and for every fixed-step sweep in a process with multi-output fusion
+      ([``ambient.enable_multi_output_fusion``][]; the ``ambient`` program has it); off
+      otherwise. ``True``/``False`` force a path. A closed loop with a primitive it cannot
+      scalarize runs the standard path, with one warning. Results agree with
+      ``fast=False`` to rounding (about 1e-12 here).
 
     **Returns:** a [``BatchResult``][ambient.BatchResult].
 

@@ -116,3 +116,22 @@ def on_grid(integrator, ts):
     if k is None:
         return integrator
     return dataclasses.replace(integrator, steps_per_save=k)
+
+
+#: ``simulate_batch`` takes the fast path by default for fixed steps from this many
+#: trajectory-steps (``N`` times the steps of one run) on: with the lean path's compiler
+#: options the fast path compiles about as quickly as the standard one, and from here its
+#: 2-3x quicker steps repay any difference (``benchmarks/README.md``). Smaller fixed-step
+#: sweeps, and every adaptive one, take the standard path.
+FAST_FROM_TRAJECTORY_STEPS = 1_000_000
+
+
+def default_fast(dt: float | None, n_trajectories: int, ts, fusion: bool) -> bool:
+    """The fast path's default for a sweep of ``n_trajectories`` over ``ts`` (shape ``(T,)``)
+    with fixed step ``dt`` (``None``: adaptive, never fast): on when the process has
+    multi-output fusion, or from ``FAST_FROM_TRAJECTORY_STEPS`` trajectory-steps on."""
+    if dt is None:
+        return False
+    t = np.asarray(ts, dtype=np.float64)
+    steps = int(np.ceil((t[-1] - t[0]) / dt * (1 - 1e-12)))
+    return fusion or n_trajectories * steps >= FAST_FROM_TRAJECTORY_STEPS

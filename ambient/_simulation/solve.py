@@ -103,11 +103,11 @@ def solve(
             return _integrate(system, controller, x0, ts, integrator, True)
         except _scalarize.Unsupported as e:
             _scalarize.warn_fallback(str(e))
-    if integrator.steps_per_save is None or sample_period(controller) is not None:
-        return _integrate_jit(system, controller, x0, ts, integrator, False)
-    if isinstance(x0, jax.core.Tracer):  # inside a caller's trace, which compiles it
-        return _integrate(system, controller, x0, ts, integrator, False)
-    return _integrate_lean_jit(system, controller, x0, ts, integrator, False)
+    # The lean path's own compiler options apply at the top level; inside a caller's trace
+    # (a chunk, a cost) the caller's compilation sets them.
+    top = integrator.steps_per_save is not None and not isinstance(x0, jax.core.Tracer)
+    run = _integrate_lean_jit if top and sample_period(controller) is None else _integrate_jit
+    return run(system, controller, x0, ts, integrator, False)
 
 
 def _integrate(system, controller, x0, ts, integrator: Integrator, scalarized: bool):
