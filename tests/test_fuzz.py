@@ -10,11 +10,13 @@ fixed step limit, the default tolerances).
 import functools
 
 import hypothesis.strategies as st
+import jax
 import jax.numpy as jnp
 import numpy as np
 from hypothesis import given, settings
 
 import ambient
+from ambient import quadrotor as quad
 from ambient import rigid_body as rb
 from ambient.rigid_body import sample_initial_state
 
@@ -200,3 +202,137 @@ def test_simulate_batch_raises_only_ambient_errors(
         )
 
     _only_ambient_errors(call)
+
+
+# -- the surfaces added since (issue 16.7): the quadrotor, the design functions, tuning -------
+# Beside "raises only AmbientErrors": where nothing is raised, the result holds no NaN (every
+# array in it; an infinite rotor limit means "none"). Valid values are fixed, so the runs that pass validation share one
+# compilation each.
+
+
+def _finite_or_flagged(result):
+    leaves = [
+        np.asarray(a)
+        for a in jax.tree_util.tree_leaves(result)
+        if isinstance(a, np.ndarray | jax.Array) and np.issubdtype(np.asarray(a).dtype, np.number)
+    ]
+    for a in leaves:  # +-inf is meaningful (no rotor limits); NaN never is
+        assert not np.any(np.isnan(a)), f"a NaN result without an error: {a}"
+
+
+def _checked(call):
+    def run():
+        _finite_or_flagged(call())
+
+    _only_ambient_errors(run)
+
+
+QUAD = quad.Quadrotor()
+HOVER = quad.hover_reference(QUAD)
+LIN4 = ambient.LinearSystem(
+    np.array([[0, 1, 0, 0], [0, 0, 0, 0], [0, 0, 0, 1], [0, 0, 0, 0.0]]),
+    np.array([[0, 0], [1, 0], [0, 0], [0, 1.0]]),
+)
+LIN_T = ambient.linearize_along(rb.RigidBody(), REF.state, REF.u, np.linspace(0.0, 1.0, 3))
+POLES = st.sampled_from(
+    [
+        [-1.0, -2.0, -3.0, -4.0],
+        [-1 + 1j, -1 - 1j, -2.0, -3.0],
+        [-1.0, -1.0, -1.0, -2.0],
+        [-1 + 1j, -1.0, -2.0, -3.0],
+        [np.nan, -1.0, -2.0, -3.0],
+        [-1.0, -2.0],
+    ]
+)
+
+NEW_CONSTRUCTORS = {
+    "Quadrotor": (quad.Quadrotor, [4.34, np.diag([0.082, 0.0845, 0.1377])]),
+    "LeeController": (
+        lambda ref, model, k_x: quad.LeeController(ref, model, k_x=k_x, check_ts=None),
+        [HOVER, QUAD, 16.0],
+    ),
+    "FlatReference": (quad.FlatReference, [quad.HarmonicPosition(), quad.PlanarHeading(), QUAD]),
+    "HarmonicPosition": (quad.HarmonicPosition, [np.zeros(3), np.ones(3), 0.0, 0.0, 1.0]),
+    "PlanarHeading": (quad.PlanarHeading, [0.5, 0.1]),
+    "hover_reference": (quad.hover_reference, [QUAD, np.zeros(3), 0.0]),
+    "allocation_matrix": (quad.allocation_matrix, [0.315, 8.004e-4]),
+    "place": (ambient.place, [LIN4, [-1.0, -2.0, -3.0, -4.0]]),
+    "lqr": (ambient.lqr, [LIN4, np.eye(4), np.eye(2)]),
+    "LQRWeights": (ambient.LQRWeights, [LIN4, np.eye(4), np.eye(2)]),
+    "PDGains": (rb.PDGains, [1e-3]),
+    "TrackingPDGains": (rb.TrackingPDGains, [1e-3]),
+    "MonteCarloCost": (
+        functools.partial(ambient.MonteCarloCost, dt=0.05),
+        [X0S, np.linspace(0.0, 0.1, 3)],
+    ),
+    "schedule_lqr": (
+        ambient.schedule_lqr,
+        [rb.RigidBody(), np.stack([X0, X0]), np.eye(12), np.eye(3)],
+    ),
+}
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.sampled_from(sorted(NEW_CONSTRUCTORS)), st.data())
+def test_new_surfaces_raise_only_ambient_errors_or_give_finite_results(name, data):
+    make, valid = NEW_CONSTRUCTORS[name]
+    fuzz = POLES | FUZZ if name == "place" else FUZZ
+    args = [data.draw(_either(v, fuzz), label=f"arg{i}") for i, v in enumerate(valid)]
+    _checked(lambda: make(*args))
+
+
+@settings(max_examples=15, deadline=None)
+@given(
+    _either(np.eye(12), MATRICES | ARRAYS | JUNK),
+    _either(np.eye(3), MATRICES | ARRAYS | JUNK),
+    _either((0.0, 1.0), st.sampled_from([(1.0, 0.0), (0.0, np.nan), 3.0, None, ("a", 1)])),
+    _either(1e-8, BAD_TOLERANCES),
+    _either(1e-10, BAD_TOLERANCES),
+    _either(3, st.sampled_from([0, 1, -2, 2.5, True, "3", None])),
+)
+def test_tvlqr_raises_only_ambient_errors(Q, R, t_span, rtol, atol, num_points):
+    def call():
+        gain = ambient.tvlqr(LIN_T, Q, R, t_span, rtol=rtol, atol=atol, num_points=num_points)
+        return gain(jnp.asarray(0.5))
+
+    _checked(call)
+
+
+BAD_STEPS = st.sampled_from([0, -1, 2.5, "3", None, True, np.nan])
+
+
+@settings(max_examples=20, deadline=None)
+@given(
+    _either(rb.PDGains(), JUNK),
+    _either(rb.RigidBody(), JUNK),
+    _either(rb.PDStabilizer(R0, 4.0, 2.0), JUNK),
+    _either(ambient.MonteCarloCost(X0S, np.linspace(0.0, 0.1, 3), dt=0.05), JUNK),
+    BAD_STEPS,
+    _either(0.05, st.sampled_from([-0.1, 0.0, np.nan, np.inf, "0.1", None, True])),
+)
+def test_tune_raises_only_ambient_errors(par, system, controller, cost, steps, learning_rate):
+    # steps is never valid here, so nothing is optimized (and nothing compiles).
+    def call():
+        ambient.tune(par, system, controller, cost, steps=steps, learning_rate=learning_rate)
+
+    _only_ambient_errors(call)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    _either(4.34),
+    _either(None, MATRICES | ARRAYS | JUNK),
+    _either(9.81),
+    _either(0.315),
+    _either(8.004e-4),
+    _either(1.0),
+    _either(None, NUMBERS | JUNK),
+)
+def test_quadrotor_raises_only_ambient_errors(mass, inertia, gravity, arm, c_tau_f, k_e, f_max):
+    # Constructing a Quadrotor compiles nothing, so this one takes many examples.
+    def call():
+        return quad.Quadrotor(
+            mass, inertia, gravity=gravity, arm=arm, c_tau_f=c_tau_f, k_e=k_e, f_max=f_max
+        )
+
+    _checked(call)

@@ -76,6 +76,11 @@ def place(linear_system: LinearSystem, poles) -> np.ndarray:
     [``ArgumentTypeError``][ambient.ArgumentTypeError] for poles that are not numbers.
     """
     lin = linear_system
+    if not isinstance(lin, LinearSystem):
+        raise ArgumentTypeError(
+            f"linear_system must be an ambient.LinearSystem (e.g. from ambient.linearize, or "
+            f"LinearSystem(A, B)), got {type(lin).__name__}."
+        )
     if not lin.is_stabilizable():
         raise NotStabilizableError(lin.describe_unstabilizable())
     kd = lin.kalman_decomposition()

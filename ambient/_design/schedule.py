@@ -17,8 +17,8 @@ import numpy as np
 
 from .._core.controller import AbstractStaticController
 from .._core.system import AbstractSystem
-from .._errors import ArgumentError, ShapeError
-from .._validate import positive_int, positive_number, shape_str
+from .._errors import ArgumentError, ArgumentTypeError, ShapeError
+from .._validate import as_real_array, positive_int, positive_number, shape_str
 from .linearize import linearize
 from .lqr import lqr
 
@@ -127,11 +127,19 @@ def schedule_lqr(
     **Raises:** what [``ambient.linearize``][] and [``ambient.lqr``][] raise, for the first
     failing point.
     """
-    xs = np.asarray(xs, dtype=np.float64)
+    if not isinstance(system, AbstractSystem):
+        raise ArgumentTypeError(
+            f"system must be an ambient.AbstractSystem, got {type(system).__name__}."
+        )
+    xs = np.asarray(as_real_array("xs", xs), dtype=np.float64)
     n, m = system.state_dim, system.input_dim
     if xs.ndim != 2 or xs.shape[1] != n:
         raise ShapeError(f"xs must have shape (p, {n}), got shape {shape_str(xs.shape)}.")
-    us = np.zeros((xs.shape[0], m)) if us is None else np.asarray(us, dtype=np.float64)
+    us = (
+        np.zeros((xs.shape[0], m))
+        if us is None
+        else np.asarray(as_real_array("us", us), dtype=np.float64)
+    )
     if us.shape != (xs.shape[0], m):
         raise ShapeError(
             f"us must have shape ({xs.shape[0]}, {m}), got shape {shape_str(us.shape)}."

@@ -9,7 +9,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._errors import SimulationError
+from .._errors import ArgumentTypeError, SimulationError
 from .._validate import positive_int, time_span, tolerance
 from .checks import weight_matrix
 from .linearize import TrajectoryLinearization
@@ -99,6 +99,11 @@ def tvlqr(
     [``SimulationError``][ambient.SimulationError] when the Riccati integration fails.
     """
     lin = linearization
+    if not isinstance(lin, TrajectoryLinearization):
+        raise ArgumentTypeError(
+            "linearization must be an ambient.TrajectoryLinearization (from "
+            f"ambient.linearize_along), got {type(lin).__name__}."
+        )
     n, m = lin.system.state_dim, lin.system.input_dim
     Q = weight_matrix("Q", Q, n, definite=False)
     R = weight_matrix("R", R, m, definite=True)

@@ -34,6 +34,7 @@ from .._errors import ArgumentTypeError, GainConditionError, ShapeError
 from .._validate import (
     check_bool,
     check_symmetric_positive_definite,
+    describe,
     format_values,
     positive_int,
     positive_number,
@@ -290,9 +291,29 @@ def tune(
     seen.
 
     **Raises:** what the parametrization raises for starting gains outside its set;
-    [``ArgumentError``][ambient.ArgumentError] for ``steps < 1``.
+    [``ArgumentError``][ambient.ArgumentError] for ``steps < 1`` or a ``learning_rate`` that is
+    not finite and positive; [``ArgumentTypeError``][ambient.ArgumentTypeError] for arguments of
+    the wrong kind.
     """
+    for name, value, kind in (
+        ("parametrization", parametrization, Parametrization),
+        ("system", system, AbstractSystem),
+        ("controller", controller, AbstractController),
+        ("cost", cost, MonteCarloCost),
+    ):
+        if not isinstance(value, kind):
+            raise ArgumentTypeError(
+                f"{name} must be an ambient.{kind.__name__}, got {describe(value)}."
+            )
     steps = positive_int("steps", steps)
+    if optimizer is None and not callable(learning_rate):  # a number, or an optax schedule
+        learning_rate = positive_number("learning_rate", learning_rate)
+    elif not isinstance(optimizer, optax.GradientTransformation):
+        raise ArgumentTypeError(
+            f"optimizer must be an optax.GradientTransformation or None, got {describe(optimizer)}."
+        )
+    if callback is not None and not callable(callback):
+        raise ArgumentTypeError(f"callback must be callable or None, got {describe(callback)}.")
     opt = optax.adam(learning_rate) if optimizer is None else optimizer
     opt = optax.apply_if_finite(opt, max_consecutive_errors=10**9)
     theta = parametrization.init(system, controller)

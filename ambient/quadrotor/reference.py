@@ -185,7 +185,12 @@ class HarmonicPosition(eqx.Module):
         def vec(name, v):
             if isinstance(v, bool):
                 finite_number(name, v)  # refuses a flag with the one message
-            arr = np.broadcast_to(np.asarray(as_real_array(name, v), dtype=np.float64), (3,))
+            arr = np.asarray(as_real_array(name, v), dtype=np.float64)
+            if arr.shape not in ((), (1,), (3,)):
+                raise ShapeError(
+                    f"{name} must be a number or have shape (3,), got shape {shape_str(arr.shape)}."
+                )
+            arr = np.broadcast_to(arr, (3,))
             return jnp.asarray(concrete_matrix(name, arr, (3,)))
 
         self.offset = vec("offset", offset)
