@@ -162,6 +162,17 @@ def positive_int(name: str, value, *, least: int = 1) -> int:
     return int(value)
 
 
+def check_instance(name: str, value, kind: type, *, hint: str = ""):
+    """``value`` if it is a ``kind`` (a contract's base class, never a model's type); an
+    [``ArgumentTypeError``][ambient.ArgumentTypeError] naming ``name`` otherwise."""
+    if not isinstance(value, kind):
+        extra = f" {hint}" if hint else ""
+        raise ArgumentTypeError(
+            f"{name} must be an ambient.{kind.__name__}, got {describe(value)}.{extra}"
+        )
+    return value
+
+
 def check_bool(name: str, value) -> bool:
     """``value`` if it is a ``bool`` (or a NumPy bool); an
     [``ArgumentTypeError``][ambient.ArgumentTypeError] otherwise, so ``"yes"`` or ``1`` is not

@@ -17,8 +17,8 @@ import numpy as np
 
 from .._core.controller import AbstractStaticController
 from .._core.system import AbstractSystem
-from .._errors import ArgumentError, ArgumentTypeError, ShapeError
-from .._validate import as_real_array, positive_int, positive_number, shape_str
+from .._errors import ArgumentError, ShapeError
+from .._validate import as_real_array, check_instance, positive_int, positive_number, shape_str
 from .linearize import linearize
 from .lqr import lqr
 
@@ -127,10 +127,7 @@ def schedule_lqr(
     **Raises:** what [``ambient.linearize``][] and [``ambient.lqr``][] raise, for the first
     failing point.
     """
-    if not isinstance(system, AbstractSystem):
-        raise ArgumentTypeError(
-            f"system must be an ambient.AbstractSystem, got {type(system).__name__}."
-        )
+    check_instance("system", system, AbstractSystem)
     xs = np.asarray(as_real_array("xs", xs), dtype=np.float64)
     n, m = system.state_dim, system.input_dim
     if xs.ndim != 2 or xs.shape[1] != n:
