@@ -277,7 +277,7 @@ def bench_n(n, args, kernels):
                 best,
                 res.x_final,
                 compile_s=first.wall - chunk_s,
-                note=f"chunk_size={kw['chunk_size']}; {np.sum(res.status == 0)} converged; "
+                note=f"chunk_size={kw['chunk_size']}; {np.sum(res.status == 'converged')} converged; "
                 f"repeats max/min {spread:.2f}",
             )
     # (a) on all cores: the same API with a local Dask cluster, one single-threaded worker

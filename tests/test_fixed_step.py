@@ -63,7 +63,7 @@ def test_lean_path_equals_diffeqsolve_to_rounding_and_in_gradient():
 
 def test_the_fast_default_follows_the_documented_rule():
     ts = np.array([0.0, 10.0])  # 1000 steps of 0.01
-    assert fixed_step.default_fast(0.01, 1000, ts, False)  # 1e6 trajectory-steps
-    assert not fixed_step.default_fast(0.01, 999, ts, False)
+    assert fixed_step.default_fast(0.01, 10_000, ts, False)  # 1e7 trajectory-steps
+    assert not fixed_step.default_fast(0.01, 9_999, ts, False)
     assert fixed_step.default_fast(0.01, 1, ts, True)  # with multi-output fusion
     assert not fixed_step.default_fast(None, 10**6, ts, True)  # adaptive: never

@@ -97,8 +97,8 @@ def simulate_batch(
       loop with its small arrays held as scalars and the state as a tuple of rows, compiled
       with fast math (NaN and infinity honoured); 2-3x faster per trajectory. ``None``
       (default): on for fixed steps (``dt`` given) from ``N`` times the steps of one run
-      of 1,000,000 on (``FAST_FROM_TRAJECTORY_STEPS``, where its quicker steps repay its
-      compilation), and for every fixed-step sweep in a process with multi-output fusion
+      of 10,000,000 on (e.g. N = 10,000 runs of 1000 steps), where its quicker steps repay
+      its longer compilation, and for every fixed-step sweep in a process with multi-output fusion
       ([``ambient.enable_multi_output_fusion``][]; the ``ambient`` program has it); off
       otherwise. ``True``/``False`` force a path. A closed loop with a primitive it cannot
       scalarize runs the standard path, with one warning. Results agree with

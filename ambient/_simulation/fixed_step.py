@@ -119,11 +119,12 @@ def on_grid(integrator, ts):
 
 
 #: ``simulate_batch`` takes the fast path by default for fixed steps from this many
-#: trajectory-steps (``N`` times the steps of one run) on: with the lean path's compiler
-#: options the fast path compiles about as quickly as the standard one, and from here its
-#: 2-3x quicker steps repay any difference (``benchmarks/README.md``). Smaller fixed-step
-#: sweeps, and every adaptive one, take the standard path.
-FAST_FROM_TRAJECTORY_STEPS = 1_000_000
+#: trajectory-steps (``N`` times the steps of one run) on: without multi-output fusion the
+#: fast path still compiles a few seconds longer than the standard one, and from here its 2-3x
+#: quicker steps repay that in the first call (N = 20,000 of 1000 steps: 22 s first call
+#: against 29 s for ``fast=False``, loaded machine; ``benchmarks/README.md``). Smaller
+#: fixed-step sweeps, and every adaptive one, take the standard path.
+FAST_FROM_TRAJECTORY_STEPS = 10_000_000
 
 
 def default_fast(dt: float | None, n_trajectories: int, ts, fusion: bool) -> bool:
