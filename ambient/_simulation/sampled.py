@@ -55,10 +55,10 @@ def check_sampling(controller: AbstractController, stepsize_controller, dt0) -> 
 class SampledSolver(diffrax.AbstractSolver):
     """``solver`` with ``controller.discrete_update`` applied at the start of each step that
     begins on a sample time ``t_origin + k * period``, ``k >= 1`` (module docstring). The
-    state is ``y = (x, z)`` with ``x`` the first ``n`` entries."""
+    state is ``y = (x, z)`` with ``x`` the first ``n`` entries; the controller comes in as
+    the solve's ``args``, which diffrax differentiates (arrays held by a solver are not)."""
 
     solver: diffrax.AbstractSolver
-    controller: AbstractSampledController
     t_origin: jax.Array
     n: int = eqx.field(static=True)
     period: float = eqx.field(static=True)
@@ -88,9 +88,28 @@ class SampledSolver(diffrax.AbstractSolver):
         k = jnp.round(s)
         hit = (k >= 1) & (jnp.abs(s - k) < _SAMPLE_TOL)
         x, z = y0[: self.n], y0[self.n :]
-        z = jax.lax.cond(hit, lambda: self.controller.discrete_update(t0, x, z), lambda: z)
+        controller: AbstractSampledController = args
+        z = jax.lax.cond(hit, lambda: controller.discrete_update(t0, x, z), lambda: z)
         y0 = jnp.concatenate([x, z])
         return self.solver.step(terms, t0, t1, y0, args, solver_state, made_jump | hit)
 
     def func(self, terms, t0, y0, args):
         return self.solver.func(terms, t0, y0, args)
+
+
+def snap_to_steps(ts: jax.Array, dt0) -> jax.Array:
+    """``ts`` with each save time within ``1e-9 dt0`` of a fixed step's end moved onto it
+    exactly, on the grid of diffrax's ``ConstantStepSize`` (first end ``ts[0] + dt0``, then
+    ``ts[0] + span * j / N``, last ``ts[-1]``). A save time an ulp past a sample time would be
+    taken after the jump, one an ulp before it before the jump, and reverse-mode gradients
+    at such a save disagree with the forward values; on the grid, every save at a sample
+    time records the left limit."""
+    dt0 = jnp.asarray(dt0, ts.dtype)
+    span = ts[-1] - ts[0]
+    N = jnp.ceil(span / jnp.nextafter(dt0, jnp.inf))
+    j = jnp.round((ts - ts[0]) / span * N)
+    grid = ts[0] + span * (j / N)
+    grid = jnp.where(j == 1, ts[0] + dt0, grid)
+    grid = jnp.where(j == N, ts[-1], grid)
+    grid = jnp.where(j == 0, ts[0], grid)
+    return jnp.where(jnp.abs(ts - grid) <= 1e-9 * dt0, grid, ts)

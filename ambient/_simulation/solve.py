@@ -18,7 +18,7 @@ import jax.numpy as jnp
 from .._core.controller import AbstractController, AbstractSampledController, sample_period
 from .._core.system import AbstractSystem
 from . import scalarize as _scalarize
-from .sampled import SampledSolver, check_sampling
+from .sampled import SampledSolver, check_sampling, snap_to_steps
 from .status import SUCCESS, solver_code
 
 
@@ -107,7 +107,10 @@ def _integrate(system, controller, x0, ts, integrator: Integrator, scalarized: b
     solver = integrator.solver
     if isinstance(controller, AbstractSampledController):  # sample ts[0] acts on the start
         z0 = controller.discrete_update(ts[0], x0, z0)
-        solver = SampledSolver(solver, controller, ts[0], n, controller.sample_period())
+        solver = SampledSolver(solver, ts[0], n, controller.sample_period())
+        save_ts = snap_to_steps(ts, integrator.dt0)
+    else:
+        save_ts = ts
     y0 = jnp.concatenate([x0, z0])
     y_init: Any
     if scalarized:  # raises Unsupported before anything is solved
@@ -122,9 +125,10 @@ def _integrate(system, controller, x0, ts, integrator: Integrator, scalarized: b
         t1=ts[-1],
         dt0=integrator.dt0,
         y0=y_init,
-        saveat=diffrax.SaveAt(ts=ts),
+        saveat=diffrax.SaveAt(ts=save_ts),
         stepsize_controller=integrator.stepsize_controller,
         max_steps=integrator.max_steps,
+        args=controller if isinstance(solver, SampledSolver) else None,
         throw=False,
         adjoint=diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint,
     )

@@ -1,0 +1,39 @@
+"""Gradients through the noisy output-feedback loop (issue 19): reverse-mode autodiff of the
+trajectory cost with respect to the controller's and the observer's gains, against central
+differences of the same (fixed-noise) cost."""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import ambient
+from ambient import estimation as est
+from ambient.experiments import stabilization_setup
+
+TS = np.linspace(0.0, 0.3, 31)
+
+
+def test_gradient_through_noisy_loop_matches_central_differences():
+    system, controller, x0, _ = stabilization_setup()
+    sensors = est.benchmark_sensors()
+    loop = est.OutputFeedback(
+        system, controller, est.AmbientObserver.from_design(sensors), sensors, key=7
+    )
+    cost = ambient.MonteCarloCost(np.asarray(x0)[None], TS, dt=0.01)
+
+    def scaled(p):
+        c = eqx.tree_at(lambda m: m.controller.K_P, loop, p[0] * loop.controller.K_P)
+        return eqx.tree_at(lambda m: m.estimator.gain, c, p[1] * loop.estimator.gain)
+
+    f = jax.jit(lambda p: cost(system, scaled(p)))
+    p0 = jnp.array([1.0, 1.0])
+    grad = np.asarray(jax.grad(f)(p0))
+    eps = 1e-5
+    fd = np.array(
+        [(float(f(p0 + eps * e)) - float(f(p0 - eps * e))) / (2 * eps) for e in np.eye(2)]
+    )
+    assert np.all(np.abs(grad) > 1e-6), grad  # both gains matter
+    np.testing.assert_allclose(grad, fd, rtol=1e-5, atol=1e-9)
