@@ -21,13 +21,22 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
-from .._core.controller import AbstractStaticController
-from .._errors import GainConditionError
+from .._core.controller import AbstractExplainingController, AbstractStaticController
+from .._design.continuity import check_continuity
+from .._errors import ArgumentTypeError, GainConditionError
 from .._validate import positive_number
 from ..manifolds import so3
-from .model import E3, Quadrotor, attitude_error, unpack_state
+from .model import E3, LAYOUT, Quadrotor, attitude_error, unpack_state
 from .reference import FlatReference, frame_from_thrust_axis
+
+#: Where the reference is checked for jumps by default: ``t = 0, 0.1, ..., 10``.
+_CHECK_TS = np.linspace(0.0, 10.0, 101)
+
+
+#: |F| (relative to the weight m g) or sin(b3_c, b1_d) below this counts as singular.
+_SINGULAR = 1e-9
 
 
 def _gain(name: str, value) -> jax.Array:
@@ -35,7 +44,7 @@ def _gain(name: str, value) -> jax.Array:
     return jnp.asarray(positive_number(name, value, error=GainConditionError))
 
 
-class LeeController(AbstractStaticController):
+class LeeController(AbstractStaticController, AbstractExplainingController):
     """Lee's geometric tracking controller, ``u = (f, M)``.
 
     **Arguments:**
@@ -48,6 +57,8 @@ class LeeController(AbstractStaticController):
       plant simulated may differ.
     - ``k_x``, ``k_v``, ``k_R``, ``k_Omega``: positive gains. The defaults are Lee 2010's:
       ``k_x = 16 m``, ``k_v = 5.6 m``, ``k_R = 8.81``, ``k_Omega = 2.54``.
+    - ``check_ts``: times between which the reference's state ``(x_d, v_d, R_d, Omega_d)`` must
+      not jump (default ``t = 0, 0.1, ..., 10``; ``None`` skips the check).
 
     **Raises:** [``GainConditionError``][ambient.GainConditionError] for a gain that is not
     positive.
@@ -71,7 +82,24 @@ class LeeController(AbstractStaticController):
         k_v: float | None = None,
         k_R: float = 8.81,
         k_Omega: float = 2.54,
+        check_ts=_CHECK_TS,
     ):
+        if not isinstance(reference, FlatReference):
+            raise ArgumentTypeError(
+                f"reference must be an ambient.quadrotor.FlatReference, got "
+                f"{type(reference).__name__}; a reference of another model (a rigid body's "
+                "RigidBodyReference, say) does not give the flat outputs Lee's law tracks."
+            )
+        if not isinstance(quadrotor, Quadrotor):
+            raise ArgumentTypeError(
+                f"quadrotor must be an ambient.quadrotor.Quadrotor, got {type(quadrotor).__name__}."
+            )
+        if check_ts is not None:  # the flat state (x, v, R, Omega) must not jump
+            columns = LAYOUT.columns()
+            check_continuity(
+                reference.state, check_ts, name="the flat reference's state",
+                describe=lambda i: columns[i],
+            )  # fmt: skip
         m = float(quadrotor.mass)
         self.flat = reference
         self.mass = quadrotor.mass
@@ -155,3 +183,35 @@ class LeeController(AbstractStaticController):
 
     def reference(self, t):
         return self.flat.state(t), self.flat.u(t)
+
+    # -- singular points ------------------------------------------------------------------
+    def explain_failure(self, t, x, z=None) -> str:
+        """Which of the law's two singular points ``(t, x)`` is at (or ``""``): the commanded
+        force ``F`` vanishes, so the thrust axis ``b3_c = -F / |F|`` is undefined; or the
+        desired heading ``b1_d(t)`` is parallel to ``b3_c``, so ``b2_c = b3_c x b1_d / |...|``
+        is undefined. Concrete values only (it runs after a run, for its message)."""
+        p, v, _, _ = (np.asarray(a) for a in unpack_state(x))
+        t = float(t)
+        F = np.asarray(self.force_command(jnp.asarray(t), p, v))
+        b1 = np.asarray(self.flat.heading(jnp.asarray(t)))
+        nF, nb1 = float(np.linalg.norm(F)), float(np.linalg.norm(b1))
+        weight = float(self.mass * self.gravity)
+        if not np.isfinite(nF) or nF <= _SINGULAR * max(1.0, weight):
+            return (
+                f"Lee's controller is singular at t = {t:.6g}: the commanded force "
+                f"F = -k_x e_x - k_v e_v - m g e3 + m a_d = {np.round(F, 6).tolist()} vanishes "
+                f"(|F| = {nF:.3g}), so the thrust axis b3_c = -F/|F| is undefined. The position "
+                "error cancels gravity there (or the reference asks for free fall); start "
+                "elsewhere or lower the gains."
+            )
+        b3 = -F / nF
+        sine = float(np.linalg.norm(np.cross(b3, b1))) / nb1 if nb1 > 0 else 0.0
+        if not np.isfinite(sine) or sine <= _SINGULAR:
+            return (
+                f"Lee's controller is singular at t = {t:.6g}: the desired heading b1_d(t) = "
+                f"{np.round(b1, 6).tolist()} is parallel to the commanded thrust axis b3_c = "
+                f"{np.round(b3, 6).tolist()} (|b3_c x b1_d| / |b1_d| = {sine:.3g}), so "
+                "b2_c = b3_c x b1_d / |b3_c x b1_d| and R_c are undefined. Choose a heading "
+                "that stays away from the thrust axis."
+            )
+        return ""
