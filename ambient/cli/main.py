@@ -40,7 +40,8 @@ def build_parser() -> argparse.ArgumentParser:
         "2017) as PNG and CSV files; 'drift' compares k_e = 1 with k_e = 0; 'quadrotor' flies "
         "Lee 2010's two cases with Lee's controller and the ambient designs; "
         "'quadrotor-montecarlo' compares them from uniform attitudes (heavy: minutes); "
-        "'estimation' runs the attitude-estimation study (heavy: tens of minutes at n = 1000).",
+        "'estimation' runs the attitude-estimation study (heavy: tens of minutes at n = 1000); "
+        "'output-feedback'' closes Fig. 1's PD law on the ambient EKF and observer (heavy).",
     )
     rep.add_argument(
         "experiment",
@@ -54,6 +55,7 @@ def build_parser() -> argparse.ArgumentParser:
             "quadrotor",
             "quadrotor-montecarlo",
             "estimation",
+            "output-feedback",
         ],
         help="which figure (default: all = stabilization and tracking)",
     )
@@ -62,8 +64,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--n",
         type=int,
         default=None,
-        help="trajectories per controller and scenario (quadrotor-montecarlo, default 500) or "
-        "runs per estimator and scenario (estimation, default 1000)",
+        help="trajectories per controller and scenario (quadrotor-montecarlo, default 500; "
+        "output-feedback, default 1000) or runs per estimator and scenario (estimation, "
+        "default 1000)",
     )
     rep.add_argument(
         "--seed", type=int, default=0, help="seed of the initial states (quadrotor-montecarlo)"

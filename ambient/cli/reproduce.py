@@ -38,6 +38,7 @@ EXPERIMENTS = (
     "quadrotor",
     "quadrotor-montecarlo",
     "estimation",
+    "output-feedback",
 )
 
 
@@ -52,7 +53,9 @@ def reproduce(which: str, out: str | Path, *, n: int | None = None, seed: int = 
     ``"quadrotor-montecarlo"`` write the files listed in ``reproduce_quadrotor`` and
     ``reproduce_quadrotor_monte_carlo`` (``n``, default 500, and ``seed`` are the latter's);
     ``"estimation"`` writes those of ``reproduce_estimation`` (``n`` runs per estimator and
-    scenario, default 1000). Returns the paths written."""
+    scenario, default 1000); ``"output-feedback"`` writes ``output_feedback.png`` and
+    ``output_feedback.csv`` ([``run_output_feedback``][ambient.experiments.run_output_feedback],
+    ``n`` default 1000, and ``seed``). Returns the paths written."""
     from .. import plot
 
     if which not in EXPERIMENTS:
@@ -67,6 +70,11 @@ def reproduce(which: str, out: str | Path, *, n: int | None = None, seed: int = 
         return reproduce_quadrotor_monte_carlo(out, n=500 if n is None else n, seed=seed)
     if which == "estimation":
         return reproduce_estimation(out, n=1000 if n is None else n, seed=seed)
+    if which == "output-feedback":
+        from ..experiments.output_feedback import run_output_feedback, write_output_feedback
+
+        study = run_output_feedback(n=1000 if n is None else n, seed=seed)
+        return write_output_feedback(study, out)
     png, csv = out / f"{which}.png", out / f"{which}.csv"
     if which == "drift":
         runs = run_drift()

@@ -1,0 +1,160 @@
+"""Output feedback on the rigid body (issue 19): the paper's Fig. 1 PD stabilizer closed on the
+ambient EKF's and the ambient observer's estimates, fed by the UKF-M benchmark's sensors at
+100 Hz with a zero-order hold, against full-state feedback (continuous and sampled).
+
+What ``ambient reproduce output-feedback`` runs: the Fig. 1 initial condition, and ``n``
+Haar-random initial attitudes at rest, per loop.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+
+from .._batch.report import binomial_interval
+from .._batch.result import BatchResult
+from .._batch.sweep import simulate_batch
+from .._simulation.simulate import simulate
+from .._simulation.solvers import RK4
+from .._simulation.trajectory import Trajectory
+from ..estimation import AmbientEKF, AmbientObserver, OutputFeedback, benchmark_sensors
+from ..rigid_body.sampling import sample_states
+from .montecarlo import ANGLE_BINS, recovered_by_angle
+from .paper import stabilization_setup
+
+#: Save grid (10 s, every 0.1 s) and the fixed step (one per 100 Hz sample).
+OF_TS = np.linspace(0.0, 10.0, 101)
+OF_DT = 0.01
+#: Converged: attitude error below 10 degrees from ``t_converged`` to the end (the noise
+#: floor of the estimated loops is a few degrees, so the full-state threshold 1e-3 is not
+#: reachable), as ``||R - R0||_F = 2 sqrt(2) sin(theta / 2)``.
+THRESHOLD_DEG = 10.0
+THRESHOLD = float(2 * np.sqrt(2) * np.sin(np.radians(THRESHOLD_DEG) / 2))
+LOOPS = ("full_state", "sampled_full_state", "ambient_ekf", "ambient_observer")
+CSV_HEADER = (
+    "plant,estimator,controller,n,converged_fraction,ci_low,ci_high,"
+    "median_final_error_deg,p95_final_error_deg,fig1_final_error_deg,fig1_t_converged"
+)
+
+
+def angle_deg(err_R) -> np.ndarray:
+    """The rotation angle (degrees) of ``R0^T R`` from ``err_R = ||R - R0||_F``."""
+    s = np.clip(np.asarray(err_R) / (2 * np.sqrt(2)), 0.0, 1.0)
+    return np.degrees(2 * np.arcsin(s))
+
+
+def output_feedback_setup(seed: int = 0):
+    """``(system, loops, x0, ts)``: the Fig. 1 plant, PD gains and initial state, and the
+    controllers named in ``LOOPS`` (the PD law itself; it sampled at 100 Hz on the exact
+    state; on the ambient EKF's estimate; on the ambient observer's), with the benchmark's
+    sensors and initial estimate error (10 degrees), noise from ``seed``."""
+    system, pd, x0, _ = stabilization_setup()
+    sensors = benchmark_sensors()
+    loops = {
+        "full_state": pd,
+        "sampled_full_state": OutputFeedback(system, pd, None, sensors, key=seed),
+        "ambient_ekf": OutputFeedback(system, pd, AmbientEKF(sensors), sensors, key=seed),
+        "ambient_observer": OutputFeedback(
+            system, pd, AmbientObserver.from_design(sensors), sensors, key=seed
+        ),
+    }
+    return system, loops, x0, OF_TS
+
+
+def t_converged(traj: Trajectory, threshold: float = THRESHOLD) -> float:
+    """The first save time from which ``err_R`` stays at or below ``threshold`` (``nan``
+    if it does not end there)."""
+    err = np.asarray(traj.metrics["err_R"])
+    above = np.flatnonzero(err > threshold)
+    if above.size == 0:
+        return float(traj.ts[0])
+    if above[-1] == err.size - 1:
+        return float("nan")
+    return float(traj.ts[above[-1] + 1])
+
+
+@dataclasses.dataclass(frozen=True)
+class OutputFeedbackStudy:
+    """The Fig. 1 runs and the Monte-Carlo batches, per loop name (``LOOPS``)."""
+
+    fig1: dict[str, Trajectory]
+    batches: dict[str, BatchResult]
+    n: int
+    seed: int
+
+    def rows(self) -> list[dict]:
+        """One row per (plant, estimator, controller), the CSV's columns."""
+        out = []
+        for name in LOOPS:
+            b, traj = self.batches[name], self.fig1[name]
+            k, n = int(np.sum(b.converged)), len(b)
+            lo, hi = binomial_interval(k, n)
+            final = angle_deg(b.final_metrics["err_R"])
+            estimator = {"ambient_ekf": "ambient_ekf", "ambient_observer": "ambient_observer"}
+            out.append(
+                {
+                    "plant": "rigid_body",
+                    "estimator": estimator.get(name, "none" if name == "full_state" else "exact"),
+                    "controller": "pd" if name == "full_state" else "pd_zoh_100hz",
+                    "n": n,
+                    "converged_fraction": k / n,
+                    "ci_low": lo,
+                    "ci_high": hi,
+                    "median_final_error_deg": float(np.nanmedian(final)),
+                    "p95_final_error_deg": float(np.nanpercentile(final, 95)),
+                    "fig1_final_error_deg": float(angle_deg(traj.metrics["err_R"][-1])),
+                    "fig1_t_converged": t_converged(traj),
+                }
+            )
+        return out
+
+
+def run_output_feedback(n: int = 1000, seed: int = 0) -> OutputFeedbackStudy:
+    """The study: every loop from the Fig. 1 initial state and from ``n`` Haar-random
+    attitudes at rest (``sample_states(seed, n)``); RK4 with ``dt = 0.01``."""
+    system, loops, x0, ts = output_feedback_setup(seed)
+    x0s = sample_states(seed, n)
+    fig1, batches = {}, {}
+    for name, loop in loops.items():
+        fig1[name] = simulate(system, loop, x0, ts, solver=RK4(), dt=OF_DT, throw=False)
+        batches[name] = simulate_batch(
+            system, loop, x0s, ts, solver=RK4(), dt=OF_DT, threshold=THRESHOLD,
+            converge_on=["err_R"], progress=False,
+        )  # fmt: skip
+    return OutputFeedbackStudy(fig1, batches, n, seed)
+
+
+def write_output_feedback(study: OutputFeedbackStudy, out: Path) -> list[Path]:
+    """``out/output_feedback.csv`` (``CSV_HEADER``) and ``out/output_feedback.png`` (Fig. 1
+    attitude error against time per loop, and the converged fraction by initial angle)."""
+    import matplotlib.pyplot as plt
+
+    out.mkdir(parents=True, exist_ok=True)
+    csv_path, png = out / "output_feedback.csv", out / "output_feedback.png"
+    with open(csv_path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=CSV_HEADER.split(","))
+        w.writeheader()
+        for row in study.rows():
+            w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()})
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4))
+    for name in LOOPS:
+        traj = study.fig1[name]
+        ax1.semilogy(traj.ts, angle_deg(traj.metrics["err_R"]), label=name)
+        by = recovered_by_angle(study.batches[name])
+        ax2.plot(0.5 * (ANGLE_BINS[1:] + ANGLE_BINS[:-1]), by[:, 1], marker="o", label=name)
+    ax1.axhline(THRESHOLD_DEG, color="k", lw=0.5, ls="--")
+    ax1.set(xlabel="t (s)", ylabel="attitude error (deg)", title="Fig. 1 set-up")
+    ax2.set(
+        xlabel="initial angle (deg)",
+        ylabel=f"converged fraction (< {THRESHOLD_DEG:g} deg)",
+        title=f"{study.n} Haar-random attitudes at rest",
+        ylim=(-0.02, 1.02),
+    )
+    ax1.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(png, dpi=120)
+    plt.close(fig)
+    return [png, csv_path]

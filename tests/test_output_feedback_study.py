@@ -1,0 +1,40 @@
+"""The output-feedback study (issue 19) end to end on a few rows: the Fig. 1 set-up converges
+with the benchmark noise on both ambient estimators, and the CSV has one row per loop."""
+
+from __future__ import annotations
+
+import csv
+
+import numpy as np
+import pytest
+
+from ambient.experiments import run_output_feedback, write_output_feedback
+from ambient.experiments.output_feedback import CSV_HEADER, LOOPS, THRESHOLD_DEG
+
+
+@pytest.fixture(scope="module")
+def study():
+    return run_output_feedback(n=3, seed=0)
+
+
+def test_fig1_converges_with_benchmark_noise(study):
+    rows = {r["estimator"]: r for r in study.rows()}
+    for name in ("ambient_ekf", "ambient_observer"):
+        assert np.isfinite(rows[name]["fig1_t_converged"]), rows[name]
+        assert rows[name]["fig1_final_error_deg"] < THRESHOLD_DEG
+    # full state ends far below the estimated loops' noise floor
+    assert rows["none"]["fig1_final_error_deg"] < 0.1
+    assert rows["ambient_ekf"]["fig1_final_error_deg"] > rows["none"]["fig1_final_error_deg"]
+
+
+def test_csv_has_one_row_per_loop(study, tmp_path):
+    paths = write_output_feedback(study, tmp_path)
+    assert {p.name for p in paths} == {"output_feedback.png", "output_feedback.csv"}
+    with open(tmp_path / "output_feedback.csv") as f:
+        lines = f.read().splitlines()
+    assert lines[0] == CSV_HEADER
+    rows = list(csv.DictReader(lines))
+    assert len(rows) == len(LOOPS)
+    for r in rows:
+        assert int(r["n"]) == 3
+        assert float(r["ci_low"]) <= float(r["converged_fraction"]) <= float(r["ci_high"])
