@@ -38,6 +38,7 @@ nav:
       - Design on the rigid body: tutorials/rigid-body-design.md
       - Monte-Carlo verification: tutorials/monte-carlo.md
       - Attitude estimation: tutorials/estimation.md
+      - Output feedback: tutorials/output-feedback.md
   - API reference:
       - ambient: api/ambient.md
       - ambient.rigid_body: api/rigid_body.md
