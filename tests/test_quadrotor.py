@@ -135,6 +135,71 @@ def test_hover_lqr_accepts_the_uncontrollable_pair_and_keeps_those_modes():
     np.testing.assert_allclose(np.asarray(ctrl.u0), [M * G, 0, 0, 0], atol=1e-12)
 
 
+def test_default_weights_scale_with_the_vehicle():
+    # tau = sqrt(J_max / (arm m g / 4)); excursions 2 arm / 3, that / tau, 0.05, 0.2 / tau and
+    # the hover thrust of one rotor (or the headroom under f_max when smaller).
+    for mass, inertia, arm, f_max in (
+        (M, J, D, None),
+        (1.5, np.diag([0.01, 0.012, 0.02]), 0.1, 4.0),
+    ):
+        q = Q.Quadrotor(mass=mass, inertia=inertia, arm=arm, f_max=f_max)
+        hover = mass * G / 4
+        tau = np.sqrt(inertia.max() / (arm * hover))
+        assert Q.vehicle_time_scale(q) == pytest.approx(tau, rel=1e-12)
+        p = 2 * arm / 3
+        expected = [p] * 3 + [p / tau] * 3 + [0.05] * 9 + [0.2 / tau] * 3
+        Qw, Ru = Q.default_weights(q)
+        np.testing.assert_allclose(np.diag(Qw), 1 / np.square(expected), rtol=1e-12)
+        f = hover if f_max is None else min(hover, f_max - hover)
+        A_inv = np.linalg.inv(Q.allocation_matrix(arm))
+        np.testing.assert_allclose(Ru, A_inv.T @ A_inv / f**2, rtol=1e-12)
+    # yaw_thrust prices the yaw torque's rotor thrusts alone: (M3 / (4 c))^2 * 4 / yaw_thrust^2.
+    _, Ru = Q.default_weights(Q.Quadrotor(), yaw_thrust=40.0)
+    assert Ru[3, 3] == pytest.approx(4 * (1 / (4 * C)) ** 2 / 40.0**2, rel=1e-12)
+    np.testing.assert_allclose(Ru[:3, :3], Q.default_weights(Q.Quadrotor())[1][:3, :3])
+    with pytest.raises(ambient.ArgumentError, match="rotor_thrust"):
+        Q.default_weights(Q.Quadrotor(f_max=M * G / 4))  # no headroom above hover
+
+
+def test_hover_lqr_holds_a_yaw():
+    q = Q.Quadrotor()
+    ctrl0, lin0 = Q.hover_lqr(q)
+    ctrl, lin = Q.hover_lqr(q, yaw=0.7)
+    c, s = np.cos(0.7), np.sin(0.7)
+    Rz = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+    np.testing.assert_allclose(np.asarray(ctrl.x0)[6:15], Rz.reshape(9), atol=1e-15)
+    np.testing.assert_allclose(
+        np.asarray(ctrl.control(0.0, ctrl.x0)), [M * G, 0, 0, 0], atol=1e-12
+    )
+    # The dynamics are invariant under yaw, so the closed loop is the same up to that rotation.
+    ev0 = np.sort_complex(np.linalg.eigvals(lin0.A - lin0.B @ np.asarray(ctrl0.K)))
+    ev = np.sort_complex(np.linalg.eigvals(lin.A - lin.B @ np.asarray(ctrl.K)))
+    np.testing.assert_allclose(ev, ev0, atol=1e-7)
+
+
+def test_tvlqr_past_its_horizon_is_the_infinite_horizon_lqr_at_the_final_point():
+    # Along the hover reference the frozen linearization is the hover one: past t1 = 1 the
+    # TV-LQR is the hover LQR (gain from SciPy's Riccati solve on the closed form), and a
+    # 10 cm position error is fed back (it used to get exactly the hover input).
+    import scipy.linalg
+
+    q = Q.Quadrotor()
+    Qw, Ru = Q.default_weights(q)
+    tv = Q.tracking_tvlqr(q, Q.hover_reference(q), (0.0, 1.0), num_points=11, check_points=11)
+    A, B = _hover_closed_form(1.0)
+    K = np.linalg.solve(Ru, B.T @ scipy.linalg.solve_continuous_are(A, B, Qw, Ru))
+    for t in (1.0, 2.5):
+        np.testing.assert_allclose(
+            np.asarray(tv.gain(t)), K, rtol=1e-7, atol=1e-7 * np.abs(K).max()
+        )
+    x = np.asarray(Q.hover_state((0.1, 0.0, 0.0)))
+    u = np.asarray(tv.control(2.5, x))
+    np.testing.assert_allclose(
+        u, [M * G, 0, 0, 0] - K @ (x - np.asarray(Q.hover_state())), rtol=1e-7
+    )
+    assert np.abs(u[1:]).max() > 1e-2
+
+
 def test_lqr_refuses_k_e_zero_and_names_the_normal_modes():
     with pytest.raises(ambient.NotStabilizableError) as info:
         Q.hover_lqr(Q.Quadrotor(k_e=0.0))

@@ -67,6 +67,28 @@ def test_case_1_lee_converges_by_t5_and_tv_lqr_by_t10(out):
     assert amb_x[-1] < 1e-3
 
 
+def _settle_time(t, err, tol=0.02):
+    # The first save time after which |e_x| < tol holds to the end.
+    return t[np.nonzero(err >= tol)[0].max() + 1]
+
+
+def test_case_1_tv_lqr_converges_to_1e_8_and_settles_within_1_2_of_lee(out):
+    # From Lee's initial state the TV-LQR converges below 1e-8 by 10 s (it stopped at 1.4e-4
+    # with yaw priced at the rotor thrust it takes: the slow yaw mode held the position error).
+    _, d = _csv(out / "quadrotor_case1.csv")
+    t, lee_x, _, _, amb_x, _, _ = d.T
+    assert amb_x[-1] < 1e-8
+    assert _settle_time(t, amb_x) <= 1.2 * _settle_time(t, lee_x)
+
+
+def test_case_1_tv_lqr_from_the_exact_initial_state_stays_at_solver_tolerance(out):
+    plant, ctrl, _, ts = EX.ambient_setup(1)
+    x_d0 = EX.case_reference(1, plant).state(0.0)
+    traj = ambient.simulate(plant, ctrl, x_d0, ts, rtol=1e-9, atol=1e-10)
+    assert traj.status == "success"
+    assert traj.metrics["err_x"].max() < 1e-9 and traj.metrics["err_R"].max() < 1e-9
+
+
 def test_case_2_lee_turns_over_with_negative_thrust_first(out):
     _, d = _csv(out / "quadrotor_case2.csv")
     t, lee_x, _, lee_f, amb_x, _, _ = d.T
@@ -112,6 +134,10 @@ def test_summary_records_residuals_and_rotor_demand(out):
     free = {c["case"]: c for c in summary}
     # Case 1's flat reference alone needs a yaw torque worth far more than f_max per rotor.
     assert free[1]["lee"]["rotor_max_commanded"] > 100 and free[1]["lee"]["status"] == "success"
+    for case in (1, 2):
+        for who in ("lee", "ambient"):
+            assert free[case][who]["thrust_max"] >= free[case][who]["thrust_t0"]
+            assert free[case][who]["settle_time_2cm"] is not None  # both recover in both cases
 
 
 # -- Omega_c and dOmega_c: autodiff against finite differences along the closed loop -------

@@ -89,6 +89,14 @@ def _at(ts, y, t) -> float:
     return float(np.asarray(y)[int(np.argmin(np.abs(np.asarray(ts) - t)))])
 
 
+def _settle_time(ts, err, tol: float) -> float | None:
+    # The first save time after which |e_x| < tol holds to the end (None: never).
+    bad = np.nonzero(~(np.asarray(err) < tol))[0]
+    if bad.size == 0:
+        return float(ts[0])
+    return float(ts[bad[-1] + 1]) if bad[-1] + 1 < len(ts) else None
+
+
 def _case_summary(c, residual: float) -> dict:
     def run(r):
         return {
@@ -98,6 +106,8 @@ def _case_summary(c, residual: float) -> dict:
             "err_x_t10": _at(c.ts, r.err_x, 10.0),
             "err_R_t10": _at(c.ts, r.err_R, 10.0),
             "thrust_t0": float(r.thrust[0]),
+            "thrust_max": float(np.nanmax(r.thrust)),
+            "settle_time_2cm": _settle_time(c.ts, r.err_x, 0.02),
             "rotor_max_commanded": float(np.nanmax(r.rotors_commanded)),
             "rotor_min_commanded": float(np.nanmin(r.rotors_commanded)),
             "max_drift": float(np.nanmax(r.trajectory.metrics["drift"])),
@@ -121,8 +131,8 @@ def reproduce_quadrotor(out: Path, *, rotor_limits: bool = True) -> list[Path]:
     ``quadrotor_case{1,2}_rotor_limits.png|csv`` (rotors clipped to ``[0, f_max]``,
     thrust-to-weight 2; skipped with ``rotor_limits=False``) and ``quadrotor_summary.json``
     (the hover linearization's controllable dimension and uncontrollable modes; per case the
-    reference residual, errors at ``t = 5`` and ``10``, initial thrust, peak rotor thrust,
-    notes). Each CSV has the header ``QUADROTOR_HEADER`` and a row for each
+    reference residual, errors at ``t = 5`` and ``10``, initial and peak thrust, peak rotor
+    thrust, the settle time (``|e_x| < 2 cm`` from then on), notes). Each CSV has the header ``QUADROTOR_HEADER`` and a row for each
     ``t = 0, 0.01, ..., 10``.
     """
     from .. import plot

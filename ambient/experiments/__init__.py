@@ -9,6 +9,7 @@ constants of a study (save grids, step sizes, thresholds) live here, not in the 
 namespaces.
 """
 
+from .lee_cases import CASE1_WEIGHTS as CASE1_WEIGHTS
 from .lee_cases import CASE2_R0_PRINTED as CASE2_R0_PRINTED
 from .lee_cases import LEE_TS as LEE_TS
 from .lee_cases import CaseComparison as CaseComparison

@@ -26,7 +26,7 @@ from .._errors import ArgumentError
 from .._simulation.simulate import simulate
 from .._simulation.trajectory import Trajectory
 from ..manifolds import so3
-from ..quadrotor.design import hover_lqr, tracking_tvlqr
+from ..quadrotor.design import default_weights, hover_lqr, tracking_tvlqr
 from ..quadrotor.lee import LeeController
 from ..quadrotor.model import Quadrotor, pack_state
 from ..quadrotor.reference import FlatReference, hover_reference, lee_case1_reference
@@ -37,6 +37,18 @@ LEE_TS = np.linspace(0.0, 10.0, 1001)
 CASE2_R0_PRINTED = np.array([[1.0, 0.0, 0.0], [0.0, -0.9995, -0.0314], [0.0, 0.0314, -0.9995]])
 #: The TV-LQR horizon: beyond the simulated 10 s, so the gain there is not the terminal one.
 TVLQR_HORIZON = 12.0
+#: Case 1's TV-LQR excursions (``default_weights`` arguments): tighter than the vehicle-scaled
+#: defaults, and yaw torque priced at 40 N of rotor thrust instead of 10.6 N. Along case 1
+#: ``b1_d`` turns at pi rad/s, and with yaw priced at the rotor thrust it takes the yaw mode
+#: (-1.3 at hover) is the slowest one and holds the position error at 1e-4 at 10 s. Case 2 keeps
+#: the defaults: from upside down these tighter weights leave the hover linearization's basin.
+CASE1_WEIGHTS = {
+    "position": 0.03,
+    "velocity": 0.2,
+    "attitude": 0.1,
+    "rate": 1.0,
+    "yaw_thrust": 40.0,
+}
 #: Adaptive tolerances of the two cases (``ambient reproduce quadrotor``).
 RTOL, ATOL = 1e-9, 1e-10
 CASES = (1, 2)
@@ -86,11 +98,13 @@ def lee_setup(case: int, *, f_max: float | None = None, k_e: float = 1.0):
 
 def ambient_controller(case: int, *, k_e: float = 1.0):
     """The ambient design for case 1 (TV-LQR along the flat reference, horizon
-    ``TVLQR_HORIZON``) or case 2 (LQR at hover), with the weights of
-    [``default_weights``][ambient.quadrotor.default_weights], on a model without rotor limits."""
+    ``TVLQR_HORIZON``, weights [``default_weights``][ambient.quadrotor.default_weights] with
+    [``CASE1_WEIGHTS``][ambient.experiments.CASE1_WEIGHTS]) or case 2 (LQR at hover, default
+    weights), on a model without rotor limits."""
     model = Quadrotor(k_e=k_e)
     if _check_case(case) == 1:
-        return tracking_tvlqr(model, case_reference(1, model), (0.0, TVLQR_HORIZON))
+        Q, R = default_weights(model, **CASE1_WEIGHTS)
+        return tracking_tvlqr(model, case_reference(1, model), (0.0, TVLQR_HORIZON), Q, R)
     return hover_lqr(model)[0]
 
 

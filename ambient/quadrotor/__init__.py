@@ -11,6 +11,7 @@ from .design import default_weights as default_weights
 from .design import hover_linearization as hover_linearization
 from .design import hover_lqr as hover_lqr
 from .design import tracking_tvlqr as tracking_tvlqr
+from .design import vehicle_time_scale as vehicle_time_scale
 from .lee import LeeController as LeeController
 from .model import E3 as E3
 from .model import LAYOUT as LAYOUT

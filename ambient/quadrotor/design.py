@@ -8,19 +8,22 @@ not controllable: the six directions normal to SO(3) (symmetric ``Delta R``) sit
 TV-LQR along a flat reference: [``ambient.linearize_along``][], [``ambient.tvlqr``][] and
 [``ambient.TimeVaryingStateFeedback``][].
 
-The weights ([``default_weights``][ambient.quadrotor.default_weights]) follow Bryson's rule:
-``Q = diag(1/dx^2)`` for acceptable excursions of 0.2 m in position, 1 m/s in velocity, 0.05 in
-each entry of ``R`` and 1 rad/s in rate, and the input weight charges rotor thrust, ``10 N`` per
-rotor: ``R_u = A^-T (I / 10^2) A^-1``, so a torque is as dear as the rotor thrusts it takes (a yaw
-torque costs ``1 / (4 c)`` newtons of thrust per newton metre). The excursions were picked from a
-handful of candidates as the first that flies both of Lee's cases; with 0.1 for ``R`` the LQR at
-hover falls away in case 2 (README, "Quadrotor").
+The weights ([``default_weights``][ambient.quadrotor.default_weights]) follow Bryson's rule
+with excursions scaled from the vehicle (arm, mass, inertia, rotor limits); the input weight
+charges rotor thrust: ``R_u = A^-T (I / f^2) A^-1``, so a torque is as dear as the rotor thrusts
+it takes. A yaw torque costs ``1 / (4 c)`` newtons of rotor thrust per newton metre, which makes
+yaw the slowest mode at hover (-1.3 for Lee's vehicle); ``yaw_thrust`` prices it apart.
+Along Lee's case 1 that slow yaw mode, not the gain interpolation, the reference or the
+horizon, held the TV-LQR's position error at 1.4e-4 m at 10 s
+([``CASE1_WEIGHTS``][ambient.experiments.CASE1_WEIGHTS]).
 """
 
 from __future__ import annotations
 
 import numpy as np
+import scipy.linalg
 
+from .._design.checks import weight_matrix
 from .._design.feedback import StateFeedback, TimeVaryingStateFeedback
 from .._design.linear_system import LinearSystem
 from .._design.linearize import linearize
@@ -31,23 +34,59 @@ from .model import Quadrotor, hover_state
 from .reference import FlatReference
 
 
+def vehicle_time_scale(quadrotor: Quadrotor) -> float:
+    """``tau = sqrt(J_max / (arm m g / 4))``, in seconds: the time the hover thrust of one rotor,
+    acting at one arm's length, takes to turn the vehicle by about a radian about its slowest
+    axis (0.20 s for Lee's vehicle). [``default_weights``][ambient.quadrotor.default_weights]
+    scales velocity and rate excursions by it."""
+    J = float(np.max(np.linalg.eigvalsh(np.asarray(quadrotor.inertia))))
+    hover_rotor = float(quadrotor.mass) * float(quadrotor.gravity) / 4.0
+    return float(np.sqrt(J / (float(quadrotor.arm) * hover_rotor)))
+
+
 def default_weights(
     quadrotor: Quadrotor,
     *,
-    position: float = 0.2,
-    velocity: float = 1.0,
+    position: float | None = None,
+    velocity: float | None = None,
     attitude: float = 0.05,
-    rate: float = 1.0,
-    rotor_thrust: float = 10.0,
+    rate: float | None = None,
+    rotor_thrust: float | None = None,
+    yaw_thrust: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Bryson's-rule weights ``(Q, R_u)``, shapes ``(18, 18)`` and ``(4, 4)``.
+    """Bryson's-rule weights ``(Q, R_u)``, shapes ``(18, 18)`` and ``(4, 4)``, scaled from the
+    vehicle.
 
     **Arguments:** the acceptable excursion of each state component (position in m, velocity
-    in m/s, each entry of ``R``, rate in rad/s) and of each rotor thrust (N).
+    in m/s, each entry of ``R``, rate in rad/s) and of each rotor thrust (N). Left ``None``,
+    they follow from the vehicle, with ``tau`` its
+    [``vehicle_time_scale``][ambient.quadrotor.vehicle_time_scale]: ``position = 2 arm / 3``,
+    ``velocity = position / tau``, ``rate = 0.2 / tau`` and ``rotor_thrust`` the hover thrust
+    of one rotor ``m g / 4``, or the headroom ``f_max - m g / 4`` when the rotors are limited
+    and that is smaller. For Lee's 4.34 kg vehicle: 0.21 m, 1.0 m/s, 0.98 rad/s, 10.6 N.
+    ``yaw_thrust`` (default ``rotor_thrust``) is the rotor-thrust excursion a yaw torque may
+    take: a yaw torque costs ``1 / (4 c)`` newtons of rotor thrust per newton metre, so yaw is
+    the slowest mode unless it is priced apart (the LQR pole of yaw at hover is -1.3 for Lee's
+    vehicle with the default).
 
     **Returns:** ``Q = diag(1/excursion^2)`` in the state layout's order, and
     ``R_u = A^-T diag(1/rotor_thrust^2) A^-1`` with ``A`` the rotor allocation.
+
+    **Raises:** [``ArgumentError``][ambient.ArgumentError] for an excursion that is not a
+    positive number, or a rotor limit with no headroom above hover.
     """
+    tau = vehicle_time_scale(quadrotor)
+    hover_rotor = float(quadrotor.mass) * float(quadrotor.gravity) / 4.0
+    if position is None:
+        position = 2.0 * float(quadrotor.arm) / 3.0
+    if velocity is None:
+        velocity = position / tau
+    if rate is None:
+        rate = 0.2 / tau
+    if rotor_thrust is None:
+        rotor_thrust = hover_rotor
+        if bool(quadrotor.rotor_limits):
+            rotor_thrust = min(hover_rotor, float(quadrotor.f_max) - hover_rotor)
     for name, v in (
         ("position", position),
         ("velocity", velocity),
@@ -56,26 +95,32 @@ def default_weights(
         ("rotor_thrust", rotor_thrust),
     ):
         positive_number(name, v)
+    yaw_thrust = rotor_thrust if yaw_thrust is None else positive_number("yaw_thrust", yaw_thrust)
     scales = [position] * 3 + [velocity] * 3 + [attitude] * 9 + [rate] * 3
     Q = np.diag(1.0 / np.square(scales))
     A_inv = np.linalg.inv(np.asarray(quadrotor.allocation()))
+    # The yaw torque's column of A^-1 read at the yaw excursion instead of the rotor one.
+    A_inv = A_inv @ np.diag([1.0, 1.0, 1.0, rotor_thrust / yaw_thrust])
     R_u = A_inv.T @ A_inv / rotor_thrust**2
     return Q, 0.5 * (R_u + R_u.T)
 
 
-def hover_linearization(quadrotor: Quadrotor, position=(0.0, 0.0, 0.0)) -> LinearSystem:
-    """[``ambient.linearize``][] at the hover ``(position, 0, I, 0)``, ``u0 = (m g, 0)``:
+def hover_linearization(
+    quadrotor: Quadrotor, position=(0.0, 0.0, 0.0), yaw: float = 0.0
+) -> LinearSystem:
+    """[``ambient.linearize``][] at the hover ``(position, 0, R_z(yaw), 0)``, ``u0 = (m g, 0)``:
     ``A`` (18, 18), ``B`` (18, 4)."""
-    return linearize(quadrotor, hover_state(position), quadrotor.hover_input())
+    return linearize(quadrotor, hover_state(position, yaw), quadrotor.hover_input())
 
 
 def hover_lqr(
-    quadrotor: Quadrotor, Q=None, R=None, *, position=(0.0, 0.0, 0.0)
+    quadrotor: Quadrotor, Q=None, R=None, *, position=(0.0, 0.0, 0.0), yaw: float = 0.0
 ) -> tuple[StateFeedback, LinearSystem]:
     """Ambient LQR at hover: ``u = (m g, 0) - K (x - x_hover)``.
 
     **Arguments:** ``Q`` (18, 18) and ``R`` (4, 4), default
-    [``default_weights``][ambient.quadrotor.default_weights]; ``position``, where to hover.
+    [``default_weights``][ambient.quadrotor.default_weights]; ``position``, where to hover, and
+    ``yaw`` (rad), the heading to hold: ``R_hover = R_z(yaw)``.
 
     **Returns:** ``(controller, linearization)``; the linearization reports the uncontrollable part
     ([``uncontrollable_modes``][ambient.LinearSystem.uncontrollable_modes]: six modes at
@@ -84,7 +129,7 @@ def hover_lqr(
     **Raises:** [``NotStabilizableError``][ambient.NotStabilizableError] with ``k_e = 0`` (those
     six modes at 0), naming them as normal to M.
     """
-    lin = hover_linearization(quadrotor, position)
+    lin = hover_linearization(quadrotor, position, yaw)
     Q0, R0 = default_weights(quadrotor)
     K = lqr(lin, Q0 if Q is None else Q, R0 if R is None else R)
     return StateFeedback(K, lin.x0, lin.u0), lin
@@ -104,16 +149,34 @@ def tracking_tvlqr(
     ``u = u_d(t) - K(t) (x - x_d(t))``.
 
     ``linearize_along`` checks the reference (to 1e-10) at ``check_points`` times in
-    ``t_span``; ``tvlqr`` integrates the Riccati equation backward from ``t_span[1]`` with
-    ``P(t1) = Q`` and stores ``P`` on ``num_points`` times. Take ``t_span[1]`` beyond the
-    simulated horizon so the gain near its end is not the terminal one.
+    ``t_span``; ``tvlqr`` integrates the Riccati equation backward from ``t_span[1]`` and
+    stores ``P`` on ``num_points`` times.
+
+    Past the horizon: the terminal cost is the infinite-horizon one at the final point,
+    ``P(t1) = P_inf``, the stabilizing solution of the algebraic Riccati equation of the
+    frozen linearization at ``t1``; for ``t > t1`` ``P`` stays at ``P_inf``, so
+    ``K(t) = R^-1 B(t)^T P_inf``, which at ``t1`` is the infinite-horizon LQR gain there
+    (position feedback included) and keeps the reference ``(x_d(t), u_d(t))`` moving.
 
     **Returns:** a [``TimeVaryingStateFeedback``][ambient.TimeVaryingStateFeedback].
+
+    **Raises:** [``GainConditionError``][ambient.GainConditionError] when the frozen
+    linearization at ``t1`` has no stabilizing Riccati solution.
     """
     t0, t1 = (float(t) for t in t_span)
     lin = reference.linearize(quadrotor, np.linspace(t0, t1, int(check_points)))
     Q0, R0 = default_weights(quadrotor)
+    Q = weight_matrix("Q", Q0 if Q is None else Q, 18, definite=False)
+    R = weight_matrix("R", R0 if R is None else R, 4, definite=True)
     gain = tvlqr(
-        lin, Q0 if Q is None else Q, R0 if R is None else R, (t0, t1), num_points=num_points
+        lin, Q, R, (t0, t1), Q_final=_terminal_cost(lin.at(t1), Q, R), num_points=num_points
     )
     return TimeVaryingStateFeedback(reference.state, reference.u, gain)
+
+
+def _terminal_cost(frozen: LinearSystem, Q, R) -> np.ndarray:
+    # The infinite-horizon cost-to-go at the final point: lqr() checks the weights and the
+    # pair and returns K = R^-1 B^T P; P itself from the same Riccati solve.
+    lqr(frozen, Q, R)
+    P = scipy.linalg.solve_continuous_are(frozen.A, frozen.B, Q, R)
+    return 0.5 * (P + P.T)

@@ -251,8 +251,12 @@ def attitude_error(R, R_c) -> jax.Array:
     return 0.5 * so3.vee(R_c.T @ R - R.T @ R_c)
 
 
-def hover_state(position=(0.0, 0.0, 0.0)) -> jax.Array:
-    """The hover state ``(position, 0, I, 0)``, shape ``(18,)``."""
-    return pack_state(
-        jnp.asarray(position, dtype=jnp.float64), jnp.zeros(3), jnp.eye(3), jnp.zeros(3)
+def hover_state(position=(0.0, 0.0, 0.0), yaw: float = 0.0) -> jax.Array:
+    """The hover state ``(position, 0, R_z(yaw), 0)``, shape ``(18,)``; ``R_z(yaw)`` turns
+    ``e1`` by ``yaw`` radians about ``e3``."""
+    c, s = (
+        jnp.cos(jnp.asarray(yaw, dtype=jnp.float64)),
+        jnp.sin(jnp.asarray(yaw, dtype=jnp.float64)),
     )
+    R = jnp.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    return pack_state(jnp.asarray(position, dtype=jnp.float64), jnp.zeros(3), R, jnp.zeros(3))
