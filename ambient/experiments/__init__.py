@@ -13,6 +13,7 @@ namespaces.
 from .estimation import EstimationStudy as EstimationStudy
 from .estimation import estimation_study as estimation_study
 from .estimation import plot_estimation as plot_estimation
+from .lee_cases import CASE1_WEIGHTS as CASE1_WEIGHTS
 from .lee_cases import CASE2_R0_PRINTED as CASE2_R0_PRINTED
 from .lee_cases import LEE_TS as LEE_TS
 from .lee_cases import CaseComparison as CaseComparison
