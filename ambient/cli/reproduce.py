@@ -38,6 +38,7 @@ EXPERIMENTS = (
     "quadrotor",
     "quadrotor-montecarlo",
     "estimation",
+    "output-feedback",
 )
 
 
@@ -52,7 +53,9 @@ def reproduce(which: str, out: str | Path, *, n: int | None = None, seed: int = 
     ``"quadrotor-montecarlo"`` write the files listed in ``reproduce_quadrotor`` and
     ``reproduce_quadrotor_monte_carlo`` (``n``, default 500, and ``seed`` are the latter's);
     ``"estimation"`` writes those of ``reproduce_estimation`` (``n`` runs per estimator and
-    scenario, default 1000). Returns the paths written."""
+    scenario, default 1000); ``"output-feedback"`` writes ``output_feedback.png`` and
+    ``output_feedback.csv`` ([``run_output_feedback``][ambient.experiments.run_output_feedback],
+    ``n`` default 1000, and ``seed``). Returns the paths written."""
     from .. import plot
 
     if which not in EXPERIMENTS:
@@ -67,6 +70,11 @@ def reproduce(which: str, out: str | Path, *, n: int | None = None, seed: int = 
         return reproduce_quadrotor_monte_carlo(out, n=500 if n is None else n, seed=seed)
     if which == "estimation":
         return reproduce_estimation(out, n=1000 if n is None else n, seed=seed)
+    if which == "output-feedback":
+        from ..experiments.output_feedback import run_output_feedback, write_output_feedback
+
+        study = run_output_feedback(n=1000 if n is None else n, seed=seed)
+        return write_output_feedback(study, out)
     png, csv = out / f"{which}.png", out / f"{which}.csv"
     if which == "drift":
         runs = run_drift()
@@ -99,6 +107,14 @@ def _at(ts, y, t) -> float:
     return float(np.asarray(y)[int(np.argmin(np.abs(np.asarray(ts) - t)))])
 
 
+def _settle_time(ts, err, tol: float) -> float | None:
+    # The first save time after which |e_x| < tol holds to the end (None: never).
+    bad = np.nonzero(~(np.asarray(err) < tol))[0]
+    if bad.size == 0:
+        return float(ts[0])
+    return float(ts[bad[-1] + 1]) if bad[-1] + 1 < len(ts) else None
+
+
 def _case_summary(c, residual: float) -> dict:
     def run(r):
         return {
@@ -108,6 +124,8 @@ def _case_summary(c, residual: float) -> dict:
             "err_x_t10": _at(c.ts, r.err_x, 10.0),
             "err_R_t10": _at(c.ts, r.err_R, 10.0),
             "thrust_t0": float(r.thrust[0]),
+            "thrust_max": float(np.nanmax(r.thrust)),
+            "settle_time_2cm": _settle_time(c.ts, r.err_x, 0.02),
             "rotor_max_commanded": float(np.nanmax(r.rotors_commanded)),
             "rotor_min_commanded": float(np.nanmin(r.rotors_commanded)),
             "max_drift": float(np.nanmax(r.trajectory.metrics["drift"])),
@@ -131,8 +149,8 @@ def reproduce_quadrotor(out: Path, *, rotor_limits: bool = True) -> list[Path]:
     ``quadrotor_case{1,2}_rotor_limits.png|csv`` (rotors clipped to ``[0, f_max]``,
     thrust-to-weight 2; skipped with ``rotor_limits=False``) and ``quadrotor_summary.json``
     (the hover linearization's controllable dimension and uncontrollable modes; per case the
-    reference residual, errors at ``t = 5`` and ``10``, initial thrust, peak rotor thrust,
-    notes). Each CSV has the header ``QUADROTOR_HEADER`` and a row for each
+    reference residual, errors at ``t = 5`` and ``10``, initial and peak thrust, peak rotor
+    thrust, the settle time (``|e_x| < 2 cm`` from then on), notes). Each CSV has the header ``QUADROTOR_HEADER`` and a row for each
     ``t = 0, 0.01, ..., 10``.
     """
     from .. import plot
