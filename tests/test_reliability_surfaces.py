@@ -411,3 +411,24 @@ def test_a_controller_without_singular_points_explains_nothing():
 
     for ctrl in (rb.PDStabilizer(np.eye(3), 4.0, 2.0), rb.PIDStabilizer(np.eye(3), 4.0, 1.0, 2.0)):
         assert explain_failure(ctrl, 0.0, np.zeros(12), ctrl.init_state()) == ""
+
+
+@pytest.mark.parametrize(("after", "size"), [(1, 2), (2, 1)])  # after chunk 1 of 2, 2 of 4
+def test_a_sweep_directory_deleted_mid_run_gives_a_named_error(small_batch, tmp_path, after, size):
+    import shutil
+
+    body, ctrl, _, ts = small_batch
+    x0s = np.stack([rb.pack_state(np.eye(3), np.zeros(3))] * 4)
+    d = tmp_path / "sweep"
+    seen = []
+
+    def on_chunk(*args, **kwargs):
+        seen.append(1)
+        if len(seen) == after:
+            shutil.rmtree(d)
+
+    with pytest.raises(ambient.SweepNotFoundError, match=f"sweep directory {d} vanished") as e:
+        ambient.simulate_batch(
+            body, ctrl, x0s, ts, chunk_size=size, directory=d, on_chunk=on_chunk, progress=False
+        )
+    assert isinstance(e.value, FileNotFoundError)

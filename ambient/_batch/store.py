@@ -26,7 +26,7 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from .._errors import AmbientWarning, SweepFileError, SweepMismatchError
+from .._errors import AmbientWarning, SweepFileError, SweepMismatchError, SweepNotFoundError
 
 try:  # POSIX; elsewhere sweeps run without a lock
     import fcntl
@@ -404,7 +404,13 @@ def _sha256(data: bytes) -> str:
 def _atomic_write(path: Path, write: Callable) -> None:
     """Write through a temporary file in the same directory, then ``os.replace`` it, so a
     reader never sees a partial file."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    except FileNotFoundError:
+        raise SweepNotFoundError(
+            f"The sweep directory {path.parent} vanished while the sweep ran, so {path.name} "
+            "cannot be written. Rerun with the same arguments: it recomputes what is missing."
+        ) from None
     try:
         with os.fdopen(fd, "wb") as f:
             write(f)
