@@ -83,6 +83,7 @@ from ._errors import SimulationError as SimulationError
 from ._errors import SweepFileError as SweepFileError
 from ._errors import SweepMismatchError as SweepMismatchError
 from ._errors import SweepNotFoundError as SweepNotFoundError
+from ._errors import TuningError as TuningError
 from ._errors import UnknownKeyError as UnknownKeyError
 from ._errors import UnstableStepError as UnstableStepError
 

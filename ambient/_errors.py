@@ -117,3 +117,8 @@ class SampleRateError(AmbientError, ValueError):
 class CovarianceError(AmbientError, ValueError):
     """A covariance matrix is not symmetric positive definite; the message gives its
     eigenvalues."""
+
+
+class TuningError(SimulationError):
+    """[``ambient.tune``][] stopped: the cost or its gradient is not finite at a step (a closed
+    loop failed); the message names the step and the statuses of the trajectories."""

@@ -90,7 +90,10 @@ def test_gradient_agrees_with_central_differences(x0s, cost):
     # A system field: on SO(3) the cost does not depend on k_e; from 5% off it, it does.
     off = x0s.copy()
     off[:, :9] *= 1.05
-    cost_off = ambient.MonteCarloCost(off, TS, dt=DT, control_weight=0.1, chunk_size=4)
+    # Started off the manifold deliberately, as simulate allows with manifold_tol=None.
+    cost_off = ambient.MonteCarloCost(
+        off, TS, dt=DT, control_weight=0.1, chunk_size=4, manifold_tol=None
+    )
     _, (g_sys, _) = cost_off.value_and_grad(BODY, LQR)
 
     def f_ke(s):
@@ -262,3 +265,101 @@ def test_lqr_tuning_gradient_agrees_with_central_differences_and_tuning_lowers_t
     # The returned controller is the LQR gain of the best weights.
     Qb, Rb = (np.asarray(w) for w in par.weights(res.theta))
     np.testing.assert_allclose(np.asarray(res.controller.K), ambient.lqr(lin, Qb, Rb), atol=1e-10)
+
+
+# -- the checks of simulate_batch, statuses and tune's stops (issue 16.1) ----------------------
+
+
+def test_the_cost_refuses_what_simulate_refuses(x0s):
+    # A fixed step outside RK4's stability region for the constraint term (dt * 2 k_e > 2.785):
+    # simulate refuses it; so does the cost, on every concrete call.
+    for k_e, dt in ((200.0, DT), (1.5, 1.0)):
+        body = rb.RigidBody(k_e=k_e)
+        with pytest.raises(ambient.UnstableStepError, match="dt"):
+            ambient.simulate(body, LQR, x0s[0], TS, solver=ambient.RK4(), dt=dt)
+        cost = ambient.MonteCarloCost(x0s, TS, dt=dt, chunk_size=4)
+        with pytest.raises(ambient.UnstableStepError, match=r"x0s\[0\]"):
+            cost(body, LQR)
+        with pytest.raises(ambient.UnstableStepError):
+            cost.value_and_grad(body, LQR)
+    # Initial states off the manifold: scaled, and a reflection (det R = -1).
+    scaled, reflected = x0s.copy(), x0s.copy()
+    scaled[2, :9] *= 1.01
+    reflected[4, :9] = -reflected[4, :9]
+    for bad, row in ((scaled, 2), (reflected, 4)):
+        cost = ambient.MonteCarloCost(bad, TS, dt=DT, chunk_size=4)
+        with pytest.raises(ambient.NotOnManifoldError, match=rf"x0s\[{row}\]"):
+            cost.per_trajectory(BODY, LQR)
+    # Complex states are refused, not silently cut to their real part.
+    for bad in (x0s + 1e-3j, x0s.astype(complex)):
+        with pytest.raises(ambient.ArgumentTypeError, match="x0s"):
+            ambient.MonteCarloCost(bad, TS, dt=DT)
+    with pytest.raises(ambient.ShapeError, match=r"\(12,\)"):
+        ambient.MonteCarloCost(x0s[:, :9], TS, dt=DT)(BODY, LQR)
+    with pytest.raises(ambient.ArgumentError, match="fixed step"):
+        ambient.MonteCarloCost(x0s, TS, solver=ambient.RK4())
+
+
+def test_options_as_a_value_give_the_same_cost(x0s, cost):
+    by_value = ambient.MonteCarloCost(
+        x0s, TS, options=ambient.SolveOptions(solver=ambient.RK4(), dt=DT), chunk_size=4
+    )
+    assert float(by_value(BODY, LQR)) == float(cost(BODY, LQR))
+    with pytest.raises(ambient.ArgumentError, match="either"):
+        ambient.MonteCarloCost(x0s, TS, options=ambient.SolveOptions(dt=DT), dt=DT)
+
+
+def test_the_cost_reports_the_status_of_each_trajectory(x0s, cost):
+    assert cost.status(BODY, LQR).tolist() == ["success"] * 6
+    value, grads, status = cost.value_grad_and_status(BODY, LQR)
+    assert status.tolist() == ["success"] * 6 and np.isfinite(float(value))
+    stiff = eqx.tree_at(lambda c: c.K, LQR, 1000.0 * LQR.K)  # see the test above
+    coarse = ambient.MonteCarloCost(x0s, np.linspace(0.0, 25.0, 26), dt=0.5, chunk_size=4)
+    failed = coarse.status(BODY, stiff)
+    assert failed.shape == (6,) and set(failed) <= {"non_finite", "max_steps", "diverged"}
+    assert np.all(np.isnan(np.asarray(coarse.per_trajectory(BODY, stiff))))
+    # The LQR's own runs at this step stay finite but leave SO(3) (drift above drift_tol):
+    # flagged, and costed nan, as simulate flags them; an independent check of the drift.
+    assert coarse.status(BODY, LQR).tolist() == ["left_manifold"] * 6
+    traj = ambient.simulate(BODY, LQR, x0s[0], np.linspace(0.0, 25.0, 26), solver=ambient.RK4(),
+                            dt=0.5, throw=False)  # fmt: skip
+    assert traj.status == "left_manifold"
+    R = traj.xs[:, :9].reshape(-1, 3, 3)
+    assert np.max(np.linalg.norm(np.einsum("tji,tjk->tik", R, R) - np.eye(3), axis=(1, 2))) > 1e-3
+
+
+def test_tune_checks_its_arguments(cost):
+    par = ambient.LQRWeights(LIN, Q0, np.eye(3))
+    for lr in (-0.1, float("nan"), 0.0, float("inf")):
+        with pytest.raises(ambient.ArgumentError, match="learning_rate"):
+            ambient.tune(par, BODY, LQR, cost, steps=1, learning_rate=lr)
+    for steps in (0, -3, 1.5):
+        with pytest.raises(ambient.ArgumentError, match="steps"):
+            ambient.tune(par, BODY, LQR, cost, steps=steps)
+    with pytest.raises(ambient.ArgumentTypeError, match="cost"):
+        ambient.tune(par, BODY, LQR, lambda s, c: 0.0, steps=1)
+    with pytest.raises(ambient.ArgumentTypeError, match="parametrization"):
+        ambient.tune(None, BODY, LQR, cost, steps=1)
+    with pytest.raises(ambient.ArgumentError, match="on_non_finite"):
+        ambient.tune(par, BODY, LQR, cost, steps=1, on_non_finite="ignore")
+
+
+def test_tune_stops_naming_the_step_where_the_cost_turns_nan(x0s):
+    # RK4 at dt = 0.5: gains 1000 times the LQR's blow up (as above). Starting there fails at
+    # step 0; Adam's first step of about 100 on the raw weights fails at step 1. (At this step
+    # the LQR's own runs drift off SO(3) by more than 1e-3: drift_tol=None judges them finite.)
+    coarse = ambient.MonteCarloCost(
+        x0s, np.linspace(0.0, 25.0, 26), dt=0.5, chunk_size=4, drift_tol=None
+    )
+    big = ambient.LQRWeights(LIN, 1e5 * Q0, np.eye(3))
+    stiff = eqx.tree_at(lambda c: c.K, LQR, ambient.lqr(LIN, 1e5 * Q0, np.eye(3)))
+    assert np.isnan(float(coarse(BODY, stiff)))
+    with pytest.raises(ambient.TuningError, match=r"step 0.*cost is nan.*trajectories"):
+        ambient.tune(big, BODY, stiff, coarse, steps=3)
+    par = ambient.LQRWeights(LIN, Q0, np.eye(3))
+    assert np.isfinite(float(coarse(BODY, LQR)))
+    with pytest.raises(ambient.TuningError, match=r"step 1 \(after 1 updates\)"):
+        ambient.tune(par, BODY, LQR, coarse, steps=3, learning_rate=100.0)
+    # The documented flag steps over them instead, keeping the best finite point.
+    res = ambient.tune(par, BODY, LQR, coarse, steps=2, learning_rate=100.0, on_non_finite="skip")
+    assert res.best_step == 0 and np.isnan(res.losses[1])

@@ -18,7 +18,7 @@ import jax.numpy as jnp
 from .._core.controller import AbstractController
 from .._core.system import AbstractSystem
 from . import scalarize as _scalarize
-from .status import SUCCESS, solver_code
+from .status import MAX_STEPS, NON_FINITE, SUCCESS, solver_code
 
 
 class Integrator(eqx.Module):
@@ -119,7 +119,29 @@ def _integrate(system, controller, x0, ts, integrator: Integrator, scalarized: b
     ys = stack(sol.ys)  # (T, n + p)
     xs, zs = ys[:, :n], ys[:, n:]
     us = jax.vmap(controller)(ts, xs, zs)
-    return Solution(xs, zs, us, solver_code(sol.result), sol.stats["num_steps"])
+    code = _blame_the_field(field, solver_code(sol.result), ts, y0, ys)
+    return Solution(xs, zs, us, code, sol.stats["num_steps"])
+
+
+#: Times at which the field is probed after the last finite save of a run that hit max_steps.
+_PROBES = 9
+
+
+def _blame_the_field(field, code, ts, y0, ys):
+    """``NON_FINITE`` for a run that hit ``max_steps`` because the field (the controller's
+    output, mostly) is NaN or infinite where it stalled: an adaptive solver rejects every
+    step into such a region until its step limit. The field is probed at the last finite
+    saved state (``y0`` if none), at times up to the next save time; any other code is
+    returned as it is."""
+    finite = jnp.all(jnp.isfinite(ys), axis=1)
+    k = jnp.where(finite[0], jnp.argmin(jnp.append(finite, False)) - 1, -1)
+    y_k = jnp.where(k >= 0, ys[jnp.maximum(k, 0)], y0)
+    t_k = ts[jnp.maximum(k, 0)]
+    t_next = ts[jnp.clip(k + 1, 0, ts.shape[0] - 1)]
+    probe = jax.vmap(lambda t: jnp.all(jnp.isfinite(field(t, y_k))))(
+        jnp.linspace(t_k, t_next, _PROBES)
+    )
+    return jnp.where((code == MAX_STEPS) & ~jnp.all(probe), NON_FINITE, code)
 
 
 def _same(ys):

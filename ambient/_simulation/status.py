@@ -56,6 +56,12 @@ def run_status(code: int) -> Status:
     return RUN_NAMES[int(code)]
 
 
+def run_names(codes) -> np.ndarray:
+    """An array of single-run codes as an array of names (dtype ``NAME_DTYPE``)."""
+    table = np.array([RUN_NAMES.get(i, Status.DIVERGED).value for i in range(6)], NAME_DTYPE)
+    return table[np.asarray(codes, dtype=np.intp)]
+
+
 def batch_names(codes) -> np.ndarray:
     """An array of batch codes as an array of names (dtype ``NAME_DTYPE``)."""
     table = np.array([s.value for s in BATCH_NAMES], dtype=NAME_DTYPE)

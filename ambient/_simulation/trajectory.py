@@ -24,6 +24,17 @@ def _references_and_metrics(system, controller, ts, xs, code, drift_bound):
     return x_refs, jax.vmap(system.metrics)(xs, x_refs), drift, status, t_failure, max_drift
 
 
+def _metric_order(system, x, x_ref) -> list[str]:
+    order: list[str] = []
+
+    def names(x, x_ref):
+        order.extend(system.metrics(x, x_ref))
+        return 0
+
+    jax.eval_shape(names, x, x_ref)
+    return order
+
+
 @dataclasses.dataclass(frozen=True)
 class Trajectory:
     """A simulated closed-loop trajectory, as NumPy arrays.
@@ -91,7 +102,9 @@ class Trajectory:
             system, controller, ts, xs, jnp.asarray(code), bound
         )
         # jax returns dicts with sorted keys; keep the system's order for CSV columns/plots.
-        order = list(system.metrics(xs[0], x_refs[0]))
+        # The order is read from a trace, not a concrete call: a failed run's states are not
+        # finite (nor rotations), and a concrete metric would raise on them.
+        order = _metric_order(system, xs[0], x_refs[0])
         metrics = {k: batched[k] for k in order}
         ts, xs = np.asarray(ts), np.asarray(xs)
         return cls(
@@ -128,7 +141,11 @@ class Trajectory:
                 "an adaptive solver's steps shrink as the state grows without bound."
             )
         if self.status == "non_finite":
-            return f"{head}: the state is non-finite from t = {self.t_failure:g}{last}."
+            return (
+                f"{head}: the state is non-finite from t = {self.t_failure:g}{last} (a "
+                "controller whose output is NaN or infinite there, at a singular point of "
+                "its law, does this too)."
+            )
         if self.status == "left_manifold":
             errs = self.manifold_errors
             e0 = float(errs[0]) if errs is not None else float("nan")

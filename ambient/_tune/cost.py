@@ -25,11 +25,14 @@ import numpy as np
 
 from .._core.controller import AbstractController
 from .._core.system import AbstractSystem
-from .._errors import ShapeError
+from .._errors import ArgumentError, ShapeError
 from .._simulation.options import SolveOptions
+from .._simulation.simulate import check_modules
 from .._simulation.solve import Integrator, solve
 from .._simulation.solvers import RK4
-from .._validate import check_finite, positive_int, positive_number, shape_str
+from .._simulation.stability import check_initial_states
+from .._simulation.status import SUCCESS, classify, run_names
+from .._validate import as_real_array, check_finite, positive_int, positive_number, shape_str
 
 #: ``running_cost(t, x, u, x_ref, u_ref) -> scalar``, written for one time and one state.
 RunningCost = Callable[..., jax.Array]
@@ -62,27 +65,43 @@ def trajectory_cost(
     max_steps: int,
     running_cost: RunningCost,
     checkpoints: int | None = None,
+    *,
+    drift_bound: float | jax.Array | None = None,
 ) -> jax.Array:
     """``J(x0) = int_{ts[0]}^{ts[-1]} l(t, x, u, x_ref, u_ref) dt`` for one trajectory.
 
     The integral is the trapezoidal rule on the save grid ``ts`` of
     [``ambient.solve_closed_loop``][] (with ``ts`` on the step grid it uses every step).
     Works on one ``x0`` (shape ``(n,)``); ``jax.vmap`` it for a batch. A trajectory that
-    fails (non-finite state, solver failure) gives ``nan``, so a failure is never silently a
-    low cost. ``checkpoints`` is the number of states
+    fails (non-finite state, solver failure, or with ``drift_bound`` a manifold error rising
+    more than that above its start: the statuses of [``ambient.simulate``][]) gives ``nan``, so
+    a failure is never silently a low cost. ``checkpoints`` is the number of states
     ``diffrax.RecursiveCheckpointAdjoint`` keeps for the backward pass (``None``:
     ``log(max_steps)``).
 
     **Returns:** a scalar.
     """
+    return _cost_and_status(
+        system, controller, x0, ts, solver, dt0, max_steps, running_cost, checkpoints,
+        jnp.inf if drift_bound is None else drift_bound,
+    )[0]  # fmt: skip
+
+
+def _cost_and_status(
+    system, controller, x0, ts, solver, dt0, max_steps, running_cost, checkpoints, drift_bound
+):
+    """``(J, status code, t_failure)`` of one trajectory (``status.classify``)."""
     adjoint = diffrax.RecursiveCheckpointAdjoint(checkpoints=checkpoints)
     integrator = Integrator(solver, diffrax.ConstantStepSize(), dt0, max_steps, adjoint)
     sol = solve(system, controller, x0, ts, integrator)
-    xs, us, ok = sol.xs, sol.us, sol.ok
+    xs, us = sol.xs, sol.us
     x_refs, u_refs = jax.vmap(controller.reference)(ts)
     ell = jax.vmap(running_cost)(ts, xs, us, x_refs, u_refs)
     total = jnp.sum(0.5 * (ell[1:] + ell[:-1]) * jnp.diff(ts))
-    return jnp.where(ok, total, jnp.nan)
+    drift = jax.lax.stop_gradient(jax.vmap(system.manifold_error)(xs))
+    code, t_failure, _ = classify(sol.code, ts, xs, drift, drift_bound)
+    ok = sol.ok & (code == SUCCESS)
+    return jnp.where(ok, total, jnp.nan), code, t_failure
 
 
 class MonteCarloCost(eqx.Module):
@@ -92,15 +111,21 @@ class MonteCarloCost(eqx.Module):
     ``cost(system, controller)`` is a JAX scalar, differentiable with respect to every array field
     of both (``jax.grad``, ``eqx.filter_grad``, or
     [``value_and_grad``][ambient.MonteCarloCost.value_and_grad]). Build it once (the inputs are
-    validated here) and call it with gains that change.
+    validated here) and call it with gains that change. Every call on concrete modules first
+    makes the checks of [``ambient.simulate_batch``][] ([``check``][ambient.MonteCarloCost.check]):
+    the initial states on the manifold, a stable fixed step; a trajectory that fails anyway costs
+    ``nan``, and [``status``][ambient.MonteCarloCost.status] says how each one ended.
 
     **Arguments:**
 
-    - ``x0s``: initial states, shape ``(N, n)``, finite.
+    - ``x0s``: initial states, shape ``(N, n)``, real and finite.
     - ``ts``: save times, shape ``(T,)``, strictly increasing; the cost integrates over
       ``[ts[0], ts[-1]]`` on this grid.
-    - ``dt``: the fixed step (the differentiable path is fixed-step).
-    - ``solver``: a diffrax solver (default [``ambient.RK4``][]).
+    - ``options``: a [``SolveOptions``][ambient.SolveOptions] with a fixed step ``dt`` (the
+      differentiable path is fixed-step); its ``manifold_tol``, ``drift_tol`` and
+      ``check_step`` apply as in a sweep. Or, instead, its fields as keywords
+      (``**solve_options``: ``dt=0.01``, ``solver=``, ...), where the solver defaults to
+      [``ambient.RK4``][]. ``max_steps`` is the exact step count.
     - ``running_cost``: ``l(t, x, u, x_ref, u_ref)``, one time and state, a scalar; default
       [``QuadraticMetricCost``][ambient.QuadraticMetricCost] of the system given at the first call,
       with ``control_weight``.
@@ -111,7 +136,8 @@ class MonteCarloCost(eqx.Module):
       shrinks. Default 32 (``min`` with the number of steps); ``None``: ``log(n_steps)``.
 
     **Raises:** [``ShapeError``][ambient.ShapeError], [``NonFiniteError``][ambient.NonFiniteError],
-    [``ArgumentError``][ambient.ArgumentError] on bad input.
+    [``ArgumentError``][ambient.ArgumentError], [``ArgumentTypeError``][ambient.ArgumentTypeError]
+    (complex states among them) on bad input.
     """
 
     x0s: jax.Array  # (n_chunks, chunk, n), padded with copies of the last row
@@ -119,9 +145,11 @@ class MonteCarloCost(eqx.Module):
     ts: jax.Array
     dt0: jax.Array
     solver: diffrax.AbstractSolver
+    drift_bound: jax.Array
     max_steps: int = eqx.field(static=True)
     control_weight: float = eqx.field(static=True)
     checkpoints: int | None = eqx.field(static=True)
+    options: SolveOptions = eqx.field(static=True)
     running_cost: RunningCost | None
 
     def __init__(
@@ -129,16 +157,21 @@ class MonteCarloCost(eqx.Module):
         x0s,
         ts,
         *,
-        dt: float,
-        solver: diffrax.AbstractSolver | None = None,
+        options: SolveOptions | None = None,
         running_cost: RunningCost | None = None,
         control_weight: float = 0.1,
         chunk_size: int | None = None,
         checkpoints: int | None = 32,
+        **solve_options,
     ):
-        opts = SolveOptions(solver=RK4() if solver is None else solver, dt=dt)
+        opts = SolveOptions.collect(options, solve_options, solver=RK4())
+        if opts.dt is None:
+            raise ArgumentError(
+                "MonteCarloCost integrates with a fixed step (the differentiable path): give "
+                "dt=... or options=ambient.SolveOptions(dt=...)."
+            )
         ts = opts.check_span(ts)
-        x0s = np.asarray(x0s, dtype=np.float64)
+        x0s = np.asarray(as_real_array("x0s", x0s), dtype=np.float64)
         if x0s.ndim != 2 or x0s.shape[0] < 1:
             raise ShapeError(f"x0s must have shape (N, n), N >= 1, got {shape_str(x0s.shape)}.")
         check_finite("x0s", x0s)
@@ -154,10 +187,12 @@ class MonteCarloCost(eqx.Module):
         self.ts = ts
         self.dt0 = jnp.asarray(opts.dt, dtype=jnp.float64)
         self.solver = opts.solver
+        self.drift_bound = opts.drift_bound
+        self.options = opts
         span = float(ts[-1] - ts[0])
         # Exactly the steps taken (plus slack for rounding): the adjoint keeps
         # log(max_steps) checkpoints, and the cost of the backward pass grows with max_steps.
-        self.max_steps = int(np.ceil(span / float(dt) * (1 + 1e-9))) + len(ts) + 1
+        self.max_steps = int(np.ceil(span / float(opts.dt) * (1 + 1e-9))) + len(ts) + 1
         self.control_weight = positive_number("control_weight", control_weight, allow_zero=True)
         if checkpoints is not None:
             checkpoints = min(positive_int("checkpoints", checkpoints), self.max_steps)
@@ -168,47 +203,91 @@ class MonteCarloCost(eqx.Module):
     def n_trajectories(self) -> int:
         return int(np.count_nonzero(np.asarray(self.weights)))
 
+    def check(self, system: AbstractSystem, controller: AbstractController) -> None:
+        """The checks [``ambient.simulate_batch``][] makes before a run, on these modules: their
+        kinds, the shape of the initial states, each one on the manifold (``manifold_tol``) at
+        a regular value, and the fixed step stable for the constraint term (``check_step``).
+        Made by every call on concrete modules; a traced call (inside ``jax.grad``) skips them.
+
+        **Raises:** [``ArgumentTypeError``][ambient.ArgumentTypeError],
+        [``ShapeError``][ambient.ShapeError], [``NotOnManifoldError``][ambient.NotOnManifoldError],
+        [``NotRegularError``][ambient.NotRegularError],
+        [``UnstableStepError``][ambient.UnstableStepError].
+        """
+        check_modules(system, controller)
+        rows = np.asarray(self.x0s).reshape(-1, self.x0s.shape[-1])[: self.n_trajectories]
+        if rows.shape[1] != system.state_dim:
+            raise ShapeError(
+                f"x0s has shape {shape_str(rows.shape)}, but the system's states have shape "
+                f"({system.state_dim},). {system.layout.describe()}"
+            )
+        check_initial_states(system, False, rows, self.options,
+                             name=lambda i: f"x0s[{i}]", row=lambda i: system)  # fmt: skip
+
     def per_trajectory(self, system: AbstractSystem, controller: AbstractController):
         """Every trajectory's cost, shape ``(N,)`` (``nan`` for a failed one)."""
-        costs = _chunk_costs(self, system, controller)
-        keep = np.asarray(self.weights).reshape(-1) > 0
-        return costs.reshape(-1)[keep]
+        _check_if_concrete(self, system, controller)
+        costs = _chunk_costs(self, system, controller)[0]
+        return costs.reshape(-1)[self._real()]
+
+    def status(self, system: AbstractSystem, controller: AbstractController) -> np.ndarray:
+        """How each trajectory ended, shape ``(N,)``: [``Status``][ambient.Status] names
+        (``"success"``, ``"non_finite"``, ``"max_steps"``, ``"left_manifold"``,
+        ``"diverged"``), as [``ambient.simulate``][] would report them."""
+        _check_if_concrete(self, system, controller)
+        return run_names(np.asarray(_chunk_costs(self, system, controller)[1]).reshape(-1))[
+            self._real()
+        ]
 
     def __call__(self, system: AbstractSystem, controller: AbstractController) -> jax.Array:
         """The mean cost over the sample, a JAX scalar (``nan`` if any trajectory failed)."""
-        return jnp.sum(_chunk_costs(self, system, controller) * self.weights)
+        _check_if_concrete(self, system, controller)
+        return jnp.sum(_chunk_costs(self, system, controller)[0] * self.weights)
 
     def value_and_grad(self, system: AbstractSystem, controller: AbstractController):
         """``(J, (dJ/dsystem, dJ/dcontroller))``: the gradients as modules of the same kind
         whose array fields hold ``dJ/dfield`` (``None`` for non-array fields)."""
+        value, grads, _ = self.value_grad_and_status(system, controller)
+        return value, grads
 
-        return _value_and_grad(self, (system, controller))
+    def value_grad_and_status(self, system: AbstractSystem, controller: AbstractController):
+        """``(J, (dJ/dsystem, dJ/dcontroller), status)``: as
+        [``value_and_grad``][ambient.MonteCarloCost.value_and_grad], with the
+        [``status``][ambient.MonteCarloCost.status] of every trajectory from the same run."""
+        _check_if_concrete(self, system, controller)
+        (value, codes), grads = _value_and_grad(self, (system, controller))
+        return value, grads, run_names(np.asarray(codes).reshape(-1))[self._real()]
+
+    def _real(self) -> np.ndarray:
+        return np.asarray(self.weights).reshape(-1) > 0
+
+
+def _check_if_concrete(cost: MonteCarloCost, system, controller) -> None:
+    leaves = jax.tree_util.tree_leaves((system, controller))
+    if not any(isinstance(leaf, jax.core.Tracer) for leaf in leaves):
+        cost.check(system, controller)
 
 
 @eqx.filter_jit
 def _value_and_grad(cost: MonteCarloCost, modules):
-    return eqx.filter_value_and_grad(lambda m: cost(*m))(modules)
+    def mean(m):
+        costs, codes, _ = _chunk_costs(cost, *m)
+        return jnp.sum(costs * cost.weights), codes
+
+    return eqx.filter_value_and_grad(mean, has_aux=True)(modules)
 
 
 @eqx.filter_jit
-def _chunk_costs(cost: MonteCarloCost, system, controller) -> jax.Array:
-    """Costs of every (padded) trajectory, shape ``(n_chunks, chunk)``."""
+def _chunk_costs(cost: MonteCarloCost, system, controller):
+    """Costs, status codes and failure times of every (padded) trajectory, each shape
+    ``(n_chunks, chunk)``."""
     ell = cost.running_cost
     if ell is None:
         ell = QuadraticMetricCost(system, cost.control_weight)
 
     def one(x0):
-        return trajectory_cost(
-            system,
-            controller,
-            x0,
-            cost.ts,
-            cost.solver,
-            cost.dt0,
-            cost.max_steps,
-            ell,
-            cost.checkpoints,
-        )
+        return _cost_and_status(system, controller, x0, cost.ts, cost.solver, cost.dt0,
+                                cost.max_steps, ell, cost.checkpoints, cost.drift_bound)  # fmt: skip
 
     # Each chunk is recomputed on the backward pass, so only its inputs are stored.
     return jax.lax.map(jax.checkpoint(jax.vmap(one)), cost.x0s)

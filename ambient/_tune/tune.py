@@ -30,8 +30,15 @@ from .._design.feedback import StateFeedback
 from .._design.linear_system import LinearSystem
 from .._design.lqr import lqr
 from .._design.lqr_grad import lqr_gain
-from .._errors import ArgumentTypeError, GainConditionError, ShapeError
-from .._validate import check_symmetric_positive_definite, format_values, positive_int
+from .._errors import ArgumentTypeError, GainConditionError, ShapeError, TuningError
+from .._validate import (
+    check_choice,
+    check_symmetric_positive_definite,
+    describe,
+    format_values,
+    positive_int,
+    positive_number,
+)
 from .cost import MonteCarloCost
 
 # -- maps from unconstrained parameters onto constrained sets ---------------------------------
@@ -68,7 +75,13 @@ def positive_inverse(name: str, v, eps: float) -> np.ndarray:
     v = np.asarray(v, dtype=np.float64)
     if not np.all(v > eps):
         raise GainConditionError(f"{name} must be > eps = {eps:g} everywhere, got {v.tolist()}.")
-    return np.log(np.expm1(v - eps))
+    d = v - eps
+    # log(expm1(d)) = d + log1p(-exp(-d)): expm1 overflows beyond d ~ 709.
+    return np.where(
+        d > 30.0,
+        d + np.log1p(-np.exp(-np.minimum(d, 700.0))),
+        np.log(np.expm1(np.minimum(d, 30.0))),
+    )
 
 
 # An open interval needs a margin: in float64, sigmoid(40) is exactly 1.
@@ -255,13 +268,14 @@ def tune(
     learning_rate: float = 0.05,
     optimizer: optax.GradientTransformation | None = None,
     callback: Callable[[int, float], None] | None = None,
+    on_non_finite: str = "raise",
 ) -> TuneResult:
     """Minimize the Monte-Carlo cost ``cost(*parametrization.apply(theta, system, controller))``
     over ``theta`` with optax, starting from the given gains.
 
-    Every iterate satisfies the gain condition built into the parametrization. Steps whose
-    cost or gradient is not finite (a closed loop that failed) are skipped
-    (``optax.apply_if_finite``) and recorded as ``nan``.
+    Every iterate satisfies the gain condition built into the parametrization. The cost checks
+    its modules as a sweep does ([``MonteCarloCost.check``][ambient.MonteCarloCost.check]) at
+    every step.
 
     **Arguments:**
 
@@ -270,29 +284,42 @@ def tune(
     - ``system``, ``controller``: the starting modules (their gains give ``theta_0``).
     - ``cost``: a [``MonteCarloCost``][ambient.MonteCarloCost] (the training sample of initial
       states).
-    - ``steps``: optimizer steps.
-    - ``learning_rate``: for the default optimizer, Adam.
+    - ``steps``: optimizer steps, a positive integer.
+    - ``learning_rate``: for the default optimizer, Adam; a positive finite number.
     - ``optimizer``: any ``optax.GradientTransformation`` instead.
     - ``callback``: called as ``callback(step, loss)`` after each step.
+    - ``on_non_finite``: what a step whose cost or gradient is not finite (a closed loop that
+      failed) does: ``"raise"`` (default) stops with a
+      [``TuningError``][ambient.TuningError] naming the step and the trajectories' statuses;
+      ``"skip"`` leaves ``theta`` unchanged there (``optax.apply_if_finite``) and records
+      ``nan``.
 
     **Returns:** a [``TuneResult``][ambient.TuneResult] holding the parameters with the lowest cost
     seen.
 
     **Raises:** what the parametrization raises for starting gains outside its set;
-    [``ArgumentError``][ambient.ArgumentError] for ``steps < 1``.
+    [``ArgumentError``][ambient.ArgumentError], [``ArgumentTypeError``][ambient.ArgumentTypeError]
+    for bad arguments; [``TuningError``][ambient.TuningError]; what
+    [``MonteCarloCost.check``][ambient.MonteCarloCost.check] raises.
     """
-    steps = positive_int("steps", steps)
+    steps = _check_arguments(parametrization, cost, steps, learning_rate, optimizer, callback,
+                             on_non_finite)  # fmt: skip
     opt = optax.adam(learning_rate) if optimizer is None else optimizer
     opt = optax.apply_if_finite(opt, max_consecutive_errors=10**9)
     theta = parametrization.init(system, controller)
     state = opt.init(theta)
 
     losses, norms, thetas = [], [], []
-    for k in range(int(steps) + 1):
-        loss, grads = loss_and_grad(parametrization, system, controller, cost, theta)
+    for k in range(steps + 1):
+        loss, grads, status = loss_grad_and_status(
+            parametrization, system, controller, cost, theta
+        )
         loss = float(loss)
+        norm = _norm(grads)
+        if on_non_finite == "raise" and not (np.isfinite(loss) and np.isfinite(norm)):
+            raise TuningError(_non_finite_message(k, loss, norm, status))
         losses.append(loss if np.isfinite(loss) else np.nan)
-        norms.append(_norm(grads))
+        norms.append(norm)
         thetas.append(theta)
         if k == steps:
             break
@@ -310,6 +337,40 @@ def tune(
     return TuneResult(theta, sys_best, ctrl_best, losses_np, np.asarray(norms), best)
 
 
+def _check_arguments(parametrization, cost, steps, learning_rate, optimizer, callback, mode):
+    if not isinstance(parametrization, Parametrization):
+        raise ArgumentTypeError(
+            "parametrization must be an ambient.Parametrization (ambient.LQRWeights(...), "
+            f"ambient.rigid_body.PDGains(), ...), got {describe(parametrization)}."
+        )
+    if not isinstance(cost, MonteCarloCost):
+        raise ArgumentTypeError(f"cost must be an ambient.MonteCarloCost, got {describe(cost)}.")
+    steps = positive_int("steps", steps)
+    positive_number("learning_rate", learning_rate)
+    if optimizer is not None and not isinstance(optimizer, optax.GradientTransformation):
+        raise ArgumentTypeError(
+            f"optimizer must be an optax.GradientTransformation (optax.adam(1e-2), ...) or "
+            f"None, got {describe(optimizer)}."
+        )
+    if callback is not None and not callable(callback):
+        raise ArgumentTypeError(f"callback must be callable or None, got {describe(callback)}.")
+    check_choice("on_non_finite", mode, ("raise", "skip"))
+    return steps
+
+
+def _non_finite_message(k: int, loss: float, norm: float, status: np.ndarray) -> str:
+    where = "at the starting gains (step 0)" if k == 0 else f"at step {k} (after {k} updates)"
+    what = f"the cost is {loss!r}" if not np.isfinite(loss) else f"the gradient norm is {norm!r}"
+    names, counts = np.unique(status, return_counts=True)
+    statuses = ", ".join(f"{n} {c}" for n, c in zip(names.tolist(), counts.tolist(), strict=True))
+    return (
+        f"tune stopped {where}: {what}. The {status.size} trajectories of the cost ended as: "
+        f"{statuses}. A closed loop that fails (a gain that destabilizes it, a step too long "
+        "for it) does this; lower learning_rate, or pass on_non_finite='skip' to step over "
+        "such points."
+    )
+
+
 def _norm(tree) -> float:
     return float(np.sqrt(sum(np.sum(np.square(a)) for a in jax.tree_util.tree_leaves(tree))))
 
@@ -319,12 +380,22 @@ def loss_and_grad(parametrization, system, controller, cost, theta):
     [``MonteCarloCost.value_and_grad``][ambient.MonteCarloCost.value_and_grad] (shared with every
     other call on modules of this kind), pulled back through the parametrization, which runs
     eagerly (a few small ops)."""
+    loss, g_theta, _ = loss_grad_and_status(parametrization, system, controller, cost, theta)
+    return loss, g_theta
+
+
+def loss_grad_and_status(parametrization, system, controller, cost, theta):
+    """``loss_and_grad`` and the status of every trajectory of the cost (one run)."""
     modules, pullback = eqx.filter_vjp(
         lambda th: parametrization.apply(th, system, controller), theta
     )
-    loss, grads = cost.value_and_grad(*modules)
+    loss, grads, status = cost.value_grad_and_status(*modules)
+    if not (np.isfinite(float(loss)) and np.isfinite(_norm(grads))):
+        # A failed closed loop: NaN for theta too, without pulling NaN back through the
+        # parametrization (the LQR gain's derivative solves a Riccati equation in SciPy).
+        return loss, jax.tree_util.tree_map(lambda a: jnp.full_like(a, jnp.nan), theta), status
     (g_theta,) = pullback(grads)
-    return loss, g_theta
+    return loss, g_theta, status
 
 
 @eqx.filter_jit
