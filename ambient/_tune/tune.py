@@ -340,8 +340,8 @@ def tune(
 def _check_arguments(parametrization, cost, steps, learning_rate, optimizer, callback, mode):
     if not isinstance(parametrization, Parametrization):
         raise ArgumentTypeError(
-            "parametrization must be an ambient.Parametrization (ambient.LQRWeights(...), "
-            f"ambient.rigid_body.PDGains(), ...), got {describe(parametrization)}."
+            "parametrization must be an ambient.Parametrization (ambient.LQRWeights(...), or "
+            f"a model's own), got {describe(parametrization)}."
         )
     if not isinstance(cost, MonteCarloCost):
         raise ArgumentTypeError(f"cost must be an ambient.MonteCarloCost, got {describe(cost)}.")
