@@ -17,6 +17,8 @@ import jax.numpy as jnp
 
 from .._core.controller import AbstractController, AbstractSampledController, sample_period
 from .._core.system import AbstractSystem
+from . import compile as _compile
+from . import fixed_step as _fixed_step
 from . import scalarize as _scalarize
 from .sampled import SampledSolver, check_sampling
 from .status import MAX_STEPS, NON_FINITE, SUCCESS, solver_code
@@ -34,6 +36,9 @@ class Integrator(eqx.Module):
     dt0: float | jax.Array | None
     max_steps: int = eqx.field(static=True)
     adjoint: diffrax.AbstractAdjoint | None = None
+    # k steps of dt0 per save interval: the lean fixed-step path (fixed_step.py); set by
+    # ``solve`` or ``fixed_step.on_grid`` from concrete ts and dt0, None for diffeqsolve.
+    steps_per_save: int | None = eqx.field(static=True, default=None)
 
 
 class Solution(NamedTuple):
@@ -92,12 +97,17 @@ def solve(
     fixed step that divides its period.
     """
     check_sampling(controller, integrator.stepsize_controller, integrator.dt0)
+    integrator = _fixed_step.on_grid(integrator, ts)
     if scalarized and sample_period(controller) is None:
         try:
             return _integrate(system, controller, x0, ts, integrator, True)
         except _scalarize.Unsupported as e:
             _scalarize.warn_fallback(str(e))
-    return _integrate_jit(system, controller, x0, ts, integrator, False)
+    # The lean path's own compiler options apply at the top level; inside a caller's trace
+    # (a chunk, a cost) the caller's compilation sets them.
+    top = integrator.steps_per_save is not None and not isinstance(x0, jax.core.Tracer)
+    run = _integrate_lean_jit if top and sample_period(controller) is None else _integrate_jit
+    return run(system, controller, x0, ts, integrator, False)
 
 
 def _integrate(system, controller, x0, ts, integrator: Integrator, scalarized: bool):
@@ -114,6 +124,11 @@ def _integrate(system, controller, x0, ts, integrator: Integrator, scalarized: b
         term, y_init, stack = _scalarize.scalarized_term(field, y0, ts.dtype)
     else:
         term, y_init, stack = diffrax.ODETerm(lambda t, y, args: field(t, y)), y0, _same
+    if integrator.steps_per_save is not None and solver is integrator.solver:  # not sampled
+        ys, n_steps = _fixed_step.integrate(
+            term, integrator.solver, ts, integrator.dt0, y_init, integrator.steps_per_save
+        )
+        return _solution(controller, ts, stack(ys), n, jnp.asarray(SUCCESS), n_steps)
     adjoint = integrator.adjoint
     sol = diffrax.diffeqsolve(
         term,
@@ -128,11 +143,15 @@ def _integrate(system, controller, x0, ts, integrator: Integrator, scalarized: b
         throw=False,
         adjoint=diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint,
     )
-    ys = stack(sol.ys)  # (T, n + p)
-    xs, zs = ys[:, :n], ys[:, n:]
-    us = jax.vmap(controller)(ts, xs, zs)
+    ys = stack(sol.ys)
     code = _blame_the_field(field, solver_code(sol.result), ts, y0, ys)
-    return Solution(xs, zs, us, code, sol.stats["num_steps"])
+    return _solution(controller, ts, ys, n, code, sol.stats["num_steps"])
+
+
+def _solution(controller, ts, ys, n, code, n_steps) -> Solution:
+    xs, zs = ys[:, :n], ys[:, n:]  # ys: (T, n + p)
+    us = jax.vmap(controller)(ts, xs, zs)
+    return Solution(xs, zs, us, code, jnp.asarray(n_steps))
 
 
 #: Times at which the field is probed after the last finite save of a run that hit max_steps.
@@ -161,3 +180,4 @@ def _same(ys):
 
 
 _integrate_jit = eqx.filter_jit(_integrate)
+_integrate_lean_jit = _compile.filter_jit(_integrate, _compile.LEAN_COMPILER_OPTIONS)
