@@ -73,10 +73,13 @@ def test_lee_at_zero_commanded_force_is_non_finite_from_the_start(lee_at_zero_fo
     # Adaptive: the solver rejects every step into the NaN; it is named, not "max_steps".
     traj = ambient.simulate(q, lee, x0, ts, throw=False)
     assert traj.status == "non_finite" and traj.t_failure == 0.0
+    # Fixed steps: the first step is NaN, so the failure is at the first save after the start
+    # (the start itself is saved as given on the fixed-step grid path).
     fixed = ambient.SolveOptions(solver=ambient.RK4(), dt=0.01)
     traj = ambient.simulate(q, lee, x0, ts, options=fixed, throw=False)
-    assert traj.status == "non_finite" and traj.t_failure == 0.0
+    first_bad = ts[np.argmin(np.all(np.isfinite(traj.xs), axis=1))]
+    assert traj.status == "non_finite" and traj.t_failure == first_bad <= ts[1]
     rows = np.stack([x0, np.asarray(quad.hover_state())])
     batch = ambient.simulate_batch(q, lee, rows, ts, options=fixed, progress=False)
     assert batch.status.tolist() == ["non_finite", "converged"]
-    assert batch.t_failure[0] == 0.0 and np.isnan(batch.t_failure[1])
+    assert batch.t_failure[0] <= ts[1] and np.isnan(batch.t_failure[1])
