@@ -308,8 +308,8 @@ def tune(
     for bad arguments; [``TuningError``][ambient.TuningError]; what
     [``MonteCarloCost.check``][ambient.MonteCarloCost.check] raises.
     """
-    steps = _check_arguments(parametrization, cost, steps, learning_rate, optimizer, callback,
-                             on_non_finite)  # fmt: skip
+    steps = _check_arguments(parametrization, system, controller, cost, steps, learning_rate,
+                             optimizer, callback, on_non_finite)  # fmt: skip
     opt = optax.adam(learning_rate) if optimizer is None else optimizer
     opt = optax.apply_if_finite(opt, max_consecutive_errors=10**9)
     theta = parametrization.init(system, controller)
@@ -343,16 +343,22 @@ def tune(
     return TuneResult(theta, sys_best, ctrl_best, losses_np, np.asarray(norms), best)
 
 
-def _check_arguments(parametrization, cost, steps, learning_rate, optimizer, callback, mode):
-    if not isinstance(parametrization, Parametrization):
-        raise ArgumentTypeError(
-            "parametrization must be an ambient.Parametrization (ambient.LQRWeights(...), or "
-            f"a model's own), got {describe(parametrization)}."
-        )
-    if not isinstance(cost, MonteCarloCost):
-        raise ArgumentTypeError(f"cost must be an ambient.MonteCarloCost, got {describe(cost)}.")
+def _check_arguments(
+    parametrization, system, controller, cost, steps, learning_rate, optimizer, callback, mode
+):
+    for name, value, kind in (
+        ("parametrization", parametrization, Parametrization),
+        ("system", system, AbstractSystem),
+        ("controller", controller, AbstractController),
+        ("cost", cost, MonteCarloCost),
+    ):
+        if not isinstance(value, kind):
+            raise ArgumentTypeError(
+                f"{name} must be an ambient.{kind.__name__}, got {describe(value)}."
+            )
     steps = positive_int("steps", steps)
-    positive_number("learning_rate", learning_rate)
+    if not callable(learning_rate):  # a number, or an optax schedule
+        positive_number("learning_rate", learning_rate)
     if optimizer is not None and not isinstance(optimizer, optax.GradientTransformation):
         raise ArgumentTypeError(
             f"optimizer must be an optax.GradientTransformation (optax.adam(1e-2), ...) or "
