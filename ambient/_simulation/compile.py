@@ -28,9 +28,11 @@ def filter_jit(fn: Callable, options: Mapping[str, bool | int]) -> Callable:
     """``fn`` compiled like ``eqx.filter_jit`` (array leaves of the arguments traced, all else
     static and hashed) with the XLA options ``options``. ``fn`` returns a pytree of arrays."""
 
-    @functools.partial(jax.jit, static_argnums=0, compiler_options=dict(options))
     def compiled(static, dynamic):
         return fn(*eqx.combine(dynamic, static))
+
+    compiled.__name__ = compiled.__qualname__ = fn.__name__  # as JAX's compile log names it
+    compiled = jax.jit(compiled, static_argnums=0, compiler_options=dict(options))
 
     @functools.wraps(fn)
     def call(*args):
