@@ -37,3 +37,18 @@ def test_gradient_through_noisy_loop_matches_central_differences():
     )
     assert np.all(np.abs(grad) > 1e-6), grad  # both gains matter
     np.testing.assert_allclose(grad, fd, rtol=1e-5, atol=1e-9)
+
+
+def test_joint_tuning_of_pd_and_observer_gains_runs_and_lowers_the_cost():
+    from ambient.experiments import JointGains
+    from ambient.rigid_body import PDGains, sample_states
+
+    system, controller, x0, _ = stabilization_setup()
+    sensors = est.benchmark_sensors()
+    observer = est.AmbientObserver.from_design(sensors)
+    loop = est.OutputFeedback(system, controller, observer, sensors, key=1)
+    cost = ambient.MonteCarloCost(sample_states(0, 2), TS, dt=0.01)
+    result = ambient.tune(JointGains(PDGains(), observer.gain), system, loop, cost, steps=3)
+    assert np.all(np.isfinite(result.losses))
+    assert result.losses[result.best_step] < result.losses[0]
+    assert float(result.theta["log_gain"]) != 0.0

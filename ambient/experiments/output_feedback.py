@@ -12,6 +12,9 @@ import csv
 import dataclasses
 from pathlib import Path
 
+import equinox as eqx
+import jax
+import jax.numpy as jnp
 import numpy as np
 
 from .._batch.report import binomial_interval
@@ -20,6 +23,7 @@ from .._batch.sweep import simulate_batch
 from .._simulation.simulate import simulate
 from .._simulation.solvers import RK4
 from .._simulation.trajectory import Trajectory
+from .._tune.tune import Parametrization
 from ..estimation import AmbientEKF, AmbientObserver, OutputFeedback, benchmark_sensors
 from ..rigid_body.sampling import sample_states
 from .montecarlo import ANGLE_BINS, recovered_by_angle
@@ -158,3 +162,28 @@ def write_output_feedback(study: OutputFeedbackStudy, out: Path) -> list[Path]:
     fig.savefig(png, dpi=120)
     plt.close(fig)
     return [png, csv_path]
+
+
+class JointGains(Parametrization):
+    """Joint tuning of an output-feedback loop with an ambient observer: ``inner``'s
+    parameters for the inner controller (e.g. ``ambient.rigid_body.PDGains()``) and a log-scale
+    ``s`` on the observer's gain, ``L = exp(s) L0`` (``L0`` the designed gain).
+    ``theta = {"controller": ..., "log_gain": s}``."""
+
+    inner: Parametrization
+    gain0: jax.Array
+
+    def init(self, system, controller):
+        return {
+            "controller": self.inner.init(system, controller.controller),
+            "log_gain": jnp.zeros(()),
+        }
+
+    def apply(self, theta, system, controller):
+        system, inner = self.inner.apply(theta["controller"], system, controller.controller)
+        loop = eqx.tree_at(lambda m: m.controller, controller, inner)
+        gain = jnp.exp(theta["log_gain"]) * self.gain0
+        return system, eqx.tree_at(lambda m: m.estimator.gain, loop, gain)
+
+    def check(self, system, controller):
+        self.inner.check(system, controller.controller)
