@@ -72,6 +72,9 @@ class QuaternionAttitude(ambient.AbstractSystem):
     def input_metrics(self, x, u):
         return {}
 
+    def state_margin(self, x, x_ref):
+        return jnp.inf
+
 
 def state(q, w=(0.0, 0.0, 0.0)):
     return np.concatenate([np.asarray(q, dtype=float), np.asarray(w, dtype=float)])
@@ -283,6 +286,9 @@ class DoubleIntegrator(ambient.AbstractSystem):
 
     def input_metrics(self, x, u):
         return {}
+
+    def state_margin(self, x, x_ref):
+        return jnp.inf
 
 
 def test_an_unconstrained_system_has_no_constraint_term():

@@ -108,6 +108,11 @@ def test_rotor_limits_leave_lee_in_free_fall_in_case_2(limited_case_2, tmp_path)
     c = limited_case_2
     t = c.ts
     np.testing.assert_allclose(c.lee.err_x, 0.5 * G * t**2, rtol=1e-9, atol=1e-12)
+    # Past the vehicle's 100 m position bound (g t^2 / 2 = 100 at t = 4.52 s) the fall is
+    # never a success: it ends diverged, at the first save time beyond the bound.
+    assert c.lee.trajectory.status == "diverged"
+    assert c.lee.trajectory.t_failure == pytest.approx(t[np.argmax(0.5 * G * t**2 > 100.0)])
+    assert "left the bounds" in c.lee.trajectory.message
     assert np.all(c.lee.thrust == 0.0) and np.all(c.lee.rotors == 0.0)
     assert np.all(c.lee.rotors_commanded < 0)  # the saturation shows in the commanded column
     # The LQR's demand saturates every rotor at f_max = m g / 2 at the start: f = 2 m g.

@@ -128,7 +128,8 @@ def _summarize(spec: BatchSpec, system, controller, x0):
     # stays[k]: the error is below the threshold at every save time from ts[k] to the end.
     stays = jnp.flip(jnp.cumprod(jnp.flip(below).astype(jnp.int32)) > 0)
     drift = jax.vmap(system.manifold_error)(xs)
-    failure, t_failed, max_drift = classify(code, ts, xs, drift, spec.drift_bound)
+    margin = jax.vmap(system.state_margin)(xs, x_refs)
+    failure, t_failed, max_drift = classify(code, ts, xs, drift, spec.drift_bound, margin)
     status = jnp.where(failure != SUCCESS, failure, jnp.where(below[-1], CONVERGED, NOT_CONVERGED))
     t_converged = jnp.where(status == CONVERGED, ts[jnp.argmax(stays)], jnp.nan)
     out = {

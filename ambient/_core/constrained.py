@@ -176,3 +176,7 @@ class ConstrainedSystem(AbstractSystem):
     def input_metrics(self, x, u) -> dict[str, jax.Array]:
         """No input metrics: ``{}``."""
         return {}
+
+    def state_margin(self, x, x_ref) -> jax.Array:
+        """No state bounds: ``inf``."""
+        return jnp.asarray(jnp.inf)

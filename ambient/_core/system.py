@@ -101,6 +101,12 @@ class AbstractSystem(eqx.Module):
         e.g. a vehicle's largest rotor thrust. A batch records the peak of each over the save
         times ([``peak_input_metrics``][ambient.BatchResult.peak_input_metrics])."""
 
+    @abc.abstractmethod
+    def state_margin(self, x: jax.Array, x_ref: jax.Array) -> jax.Array:
+        """A scalar, positive while ``x`` (shape ``(n,)``) is within the bounds the model
+        declares around the reference ``x_ref`` (``inf`` for none). A run whose margin is not
+        positive at a save time ends ``diverged``, never ``success``."""
+
     # -- from the manifold and the layout ------------------------------------------------
     def constraint(self, x) -> jax.Array:
         """``f(x)``, shape ``(q,)``, with ``M = f^-1(0)`` inside the domain (``q = 0`` when

@@ -44,6 +44,10 @@ class _SO3Part(AbstractSystem):
     def input_metrics(self, x, u) -> dict[str, jax.Array]:
         return {}
 
+    def state_margin(self, x, x_ref) -> jax.Array:
+        """No state bounds: ``inf``."""
+        return jnp.asarray(jnp.inf)
+
 
 class AttitudeKinematics(_SO3Part):
     """Gyro-driven attitude kinematics in R^{3x3} (``estimate_bias``: x R^3 for the bias).

@@ -4,7 +4,10 @@ and reports. Inside ``jit``/``vmap`` a status is a small integer code; it become
 leaves the compiled computation (``names``).
 
 - ``success`` (a single run), or in a batch ``converged`` / ``not_converged``.
-- ``diverged``: the solver stopped early for a reason other than the step limit.
+- ``diverged``: the solver stopped early for a reason other than the step limit, or the state
+  left the bounds its system declares
+  ([``state_margin``][ambient.AbstractSystem.state_margin] not positive: a vehicle 1 km off its
+  reference).
 - ``non_finite``: the state (or the controller's output) became NaN or infinite.
 - ``max_steps``: the solver took ``max_steps`` steps before reaching ``ts[-1]``.
 - ``left_manifold``: the state stayed finite, but its manifold error rose more than
@@ -75,30 +78,41 @@ def solver_code(result) -> jax.Array:
     )
 
 
-def classify(code, ts, xs, drift, drift_bound):
+def classify(code, ts, xs, drift, drift_bound, margin=None):
     """``(status, t_failure, max_drift)`` of one trajectory.
 
     **Arguments:** ``code`` from ``solver_code``; ``ts`` (``(T,)``); ``xs``
     (``(T, n)``); ``drift``, the manifold error at each save time (``(T,)``);
-    ``drift_bound``, ``drift_tol`` (``inf`` for none).
+    ``drift_bound``, ``drift_tol`` (``inf`` for none); ``margin``, the system's
+    ``state_margin`` at each save time (``(T,)``, ``None``: no bounds): a finite trajectory
+    whose margin is not positive at some save time is ``DIVERGED``.
 
     **Returns:** the status code (``SUCCESS`` or a failure), the first save time at which
     the trajectory failed (``nan`` when it did not: for the solver failures the first save
     time not reached or not finite, for ``left_manifold`` the first save time beyond the
-    drift bound) and the largest finite manifold error over the save times.
+    drift bound, for a state out of bounds the first save time out of them) and the largest finite manifold error over the save times.
     """
     finite = jnp.all(jnp.isfinite(xs), axis=1)
     off = drift > drift[0] + drift_bound  # NaN compares False; inf (outside W) counts
+    out = jnp.zeros(ts.shape, bool) if margin is None else margin <= 0  # NaN compares False
     # The solver's own verdict first (after a failure diffrax fills the rest with inf).
     status = jnp.where(
         code != SUCCESS,
         code,
-        jnp.where(~jnp.all(finite), NON_FINITE, jnp.where(jnp.any(off), LEFT_MANIFOLD, SUCCESS)),
+        jnp.where(
+            ~jnp.all(finite),
+            NON_FINITE,
+            jnp.where(jnp.any(off), LEFT_MANIFOLD, jnp.where(jnp.any(out), DIVERGED, SUCCESS)),
+        ),
     )
     t_bad = jnp.where(jnp.all(finite), jnp.nan, ts[jnp.argmin(finite)])
     t_off = ts[jnp.argmax(off)]
+    t_out = ts[jnp.argmax(out)]
+    bounds = (code == SUCCESS) & jnp.all(finite) & ~jnp.any(off) & jnp.any(out)
     t_failure = jnp.where(
-        status == SUCCESS, jnp.nan, jnp.where(status == LEFT_MANIFOLD, t_off, t_bad)
+        status == SUCCESS,
+        jnp.nan,
+        jnp.where(status == LEFT_MANIFOLD, t_off, jnp.where(bounds, t_out, t_bad)),
     )
     max_drift = jnp.max(jnp.where(finite & ~jnp.isnan(drift), drift, -jnp.inf))
     return status, t_failure, jnp.where(jnp.isneginf(max_drift), jnp.nan, max_drift)

@@ -20,7 +20,8 @@ from .status import Status, classify, run_status
 def _references_and_metrics(system, controller, ts, xs, code, drift_bound):
     x_refs, _ = jax.vmap(controller.reference)(ts)
     drift = jax.vmap(system.manifold_error)(xs)
-    status, t_failure, max_drift = classify(code, ts, xs, drift, drift_bound)
+    margin = jax.vmap(system.state_margin)(xs, x_refs)
+    status, t_failure, max_drift = classify(code, ts, xs, drift, drift_bound, margin)
     return x_refs, jax.vmap(system.metrics)(xs, x_refs), drift, status, t_failure, max_drift
 
 
@@ -139,6 +140,13 @@ class Trajectory:
                 "too long for the constraint gain, or too weak a constraint term for the "
                 "time span, does this; shorten dt, or raise drift_tol= if the drift is "
                 "acceptable."
+            )
+        at = np.nonzero(self.ts == self.t_failure)[0]
+        if at.size and np.all(np.isfinite(self.xs[at[0]])):  # reached, finite: out of bounds
+            return (
+                f"{head}: at t = {self.t_failure:g} the state left the bounds its system "
+                "declares (state_margin <= 0: too far from the reference, e.g. a vehicle that "
+                "fell or flew off)."
             )
         return (
             f"{head}: the solver stopped early (diffrax reported a failure other than the "

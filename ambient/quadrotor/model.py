@@ -108,6 +108,9 @@ class Quadrotor(AbstractSystem):
     - ``f_max``: ``None`` (default) for no rotor limits, so any ``(f, M)`` is applied, negative
       thrust included; or a positive per-rotor limit, so each rotor gives
       ``0 <= f_i <= f_max``.
+    - ``position_bound``: ``> 0`` in m (100), how far from its reference the vehicle may be
+      before a run counts as lost: past it the run ends ``diverged``
+      ([``state_margin``][ambient.quadrotor.Quadrotor.state_margin]), never ``success``.
 
     **Raises:** [``ArgumentError``][ambient.ArgumentError] naming a bad parameter
     ([``ArgumentTypeError``][ambient.ArgumentTypeError] for a boolean or a non-number);
@@ -126,6 +129,7 @@ class Quadrotor(AbstractSystem):
     rotor_limits: jax.Array
     f_min: jax.Array
     f_max: jax.Array
+    position_bound: jax.Array
     state_dim: int = eqx.field(static=True)
     input_dim: int = eqx.field(static=True)
 
@@ -139,6 +143,7 @@ class Quadrotor(AbstractSystem):
         c_tau_f: float = LEE_C_TAU_F,
         k_e: float = 1.0,
         f_max: float | None = None,
+        position_bound: float = 100.0,
     ):
         inertia = LEE_INERTIA if inertia is None else inertia
         inertia = concrete_matrix("inertia", inertia, (3, 3))
@@ -154,6 +159,7 @@ class Quadrotor(AbstractSystem):
         self.rotor_limits = jnp.asarray(limited)
         self.f_min = jnp.asarray(0.0 if limited else -np.inf)
         self.f_max = jnp.asarray(positive_number("f_max", f_max) if limited else np.inf)
+        self.position_bound = jnp.asarray(positive_number("position_bound", position_bound))
         self.state_dim, self.input_dim = 18, 4
 
     # -- the manifold: the rigid body's SO(3) part ---------------------------------------
@@ -195,6 +201,11 @@ class Quadrotor(AbstractSystem):
             "rotor_below_zero": jnp.maximum(0.0, -jnp.min(f)),
             "thrust": self.applied_input(u)[0],
         }
+
+    def state_margin(self, x, x_ref) -> jax.Array:
+        """``position_bound - |x - x_ref|`` (m): a vehicle farther than ``position_bound``
+        from its reference (fallen, flown off) has left the declared bounds."""
+        return self.position_bound - safe_norm(unpack_state(x)[0] - unpack_state(x_ref)[0])
 
     # -- rotors ---------------------------------------------------------------------------
     def allocation(self) -> jax.Array:

@@ -90,6 +90,10 @@ class AbstractRigidBody(AbstractSystem):
         """No input metrics: ``{}``."""
         return {}
 
+    def state_margin(self, x, x_ref) -> jax.Array:
+        """No state bounds: ``inf``."""
+        return jnp.asarray(jnp.inf)
+
     # -- physics shared by the models ----------------------------------------------------
     def torque_free_input(self, x) -> jax.Array:
         """The input ``u`` that corresponds to zero torque: ``I^-1 (I Omega x Omega)``."""
