@@ -20,8 +20,20 @@ from .status import Status, classify, run_status
 def _references_and_metrics(system, controller, ts, xs, code, drift_bound):
     x_refs, _ = jax.vmap(controller.reference)(ts)
     drift = jax.vmap(system.manifold_error)(xs)
-    status, t_failure, max_drift = classify(code, ts, xs, drift, drift_bound)
+    margin = jax.vmap(system.state_margin)(xs, x_refs)
+    status, t_failure, max_drift = classify(code, ts, xs, drift, drift_bound, margin)
     return x_refs, jax.vmap(system.metrics)(xs, x_refs), drift, status, t_failure, max_drift
+
+
+def _metric_order(system, x, x_ref) -> list[str]:
+    order: list[str] = []
+
+    def names(x, x_ref):
+        order.extend(system.metrics(x, x_ref))
+        return 0
+
+    jax.eval_shape(names, x, x_ref)
+    return order
 
 
 @dataclasses.dataclass(frozen=True)
@@ -91,7 +103,9 @@ class Trajectory:
             system, controller, ts, xs, jnp.asarray(code), bound
         )
         # jax returns dicts with sorted keys; keep the system's order for CSV columns/plots.
-        order = list(system.metrics(xs[0], x_refs[0]))
+        # The order is read from a trace, not a concrete call: a failed run's states are not
+        # finite (nor rotations), and a concrete metric would raise on them.
+        order = _metric_order(system, xs[0], x_refs[0])
         metrics = {k: batched[k] for k in order}
         ts, xs = np.asarray(ts), np.asarray(xs)
         return cls(
@@ -128,7 +142,11 @@ class Trajectory:
                 "an adaptive solver's steps shrink as the state grows without bound."
             )
         if self.status == "non_finite":
-            return f"{head}: the state is non-finite from t = {self.t_failure:g}{last}."
+            return (
+                f"{head}: the state is non-finite from t = {self.t_failure:g}{last} (a "
+                "controller whose output is NaN or infinite there, at a singular point of "
+                "its law, does this too)."
+            )
         if self.status == "left_manifold":
             errs = self.manifold_errors
             e0 = float(errs[0]) if errs is not None else float("nan")
@@ -139,6 +157,13 @@ class Trajectory:
                 "too long for the constraint gain, or too weak a constraint term for the "
                 "time span, does this; shorten dt, or raise drift_tol= if the drift is "
                 "acceptable."
+            )
+        at = np.nonzero(self.ts == self.t_failure)[0]
+        if at.size and np.all(np.isfinite(self.xs[at[0]])):  # reached, finite: out of bounds
+            return (
+                f"{head}: at t = {self.t_failure:g} the state left the bounds its system "
+                "declares (state_margin <= 0: too far from the reference, e.g. a vehicle that "
+                "fell or flew off)."
             )
         return (
             f"{head}: the solver stopped early (diffrax reported a failure other than the "
