@@ -235,6 +235,33 @@ def test_allocation_and_rotor_limits():
     assert float(m["thrust"]) == pytest.approx(clipped.sum())
 
 
+def test_yaw_first_saturation_keeps_thrust_and_roll_pitch_and_gives_up_yaw():
+    A = Q.allocation_matrix()
+    f_max = M * G / 2
+    q = Q.Quadrotor(f_max=f_max, saturation="yaw_first")
+    # Hover thrust, a small roll torque and Lee's case-1 scale of yaw torque (+-1,698 N/rotor).
+    u = np.array([M * G, 0.5, 0.0, 4 * C * 1698.0])
+    applied = np.asarray(q.applied_input(u))
+    np.testing.assert_allclose(applied[:3], u[:3], rtol=1e-12, atol=1e-12)  # f, M1, M2 kept
+    # Independently: the largest yaw fraction on a fine grid that keeps rotors in [0, f_max].
+    base = np.linalg.solve(A, np.r_[u[:3], 0.0])
+    yaw = np.linalg.solve(A, u) - base
+    grid = np.linspace(0, 1, 200001)
+    ok = np.all(
+        (base + grid[:, None] * yaw >= -1e-12) & (base + grid[:, None] * yaw <= f_max + 1e-12),
+        axis=1,
+    )
+    assert applied[3] / u[3] == pytest.approx(grid[ok].max(), abs=1e-5)
+    assert 0 < applied[3] < u[3]
+    rotors = np.asarray(q.applied_rotor_thrusts(u))
+    assert rotors.min() >= -1e-12 and rotors.max() <= f_max + 1e-12
+    # Plain clipping of the same command loses thrust and roll torque.
+    clipped = np.asarray(Q.Quadrotor(f_max=f_max).applied_input(u))
+    assert abs(clipped[1] - u[1]) > 1e-3
+    with pytest.raises(ambient.ArgumentError, match="saturation"):
+        Q.Quadrotor(f_max=f_max, saturation="yaw")
+
+
 @pytest.mark.parametrize(
     "kwargs, error, match",
     [

@@ -28,6 +28,7 @@ import numpy as np
 
 from .._core.layout import Component, StateLayout, safe_norm
 from .._core.system import AbstractSystem
+from .._errors import ArgumentError
 from .._validate import (
     check_shape,
     check_symmetric_positive_definite,
@@ -108,6 +109,10 @@ class Quadrotor(AbstractSystem):
     - ``f_max``: ``None`` (default) for no rotor limits, so any ``(f, M)`` is applied, negative
       thrust included; or a positive per-rotor limit, so each rotor gives
       ``0 <= f_i <= f_max``.
+    - ``saturation``: with rotor limits, ``"clip"`` (default) clips each rotor thrust to
+      ``[0, f_max]``; ``"yaw_first"`` keeps the collective thrust and roll/pitch torque and
+      gives up yaw torque first: it scales the yaw torque by the largest ``s`` in ``[0, 1]``
+      that keeps every rotor in ``[0, f_max]``, and clips only what is still out of range.
     - ``position_bound``: ``> 0`` in m (100), how far from its reference the vehicle may be
       before a run counts as lost: past it the run ends ``diverged``
       ([``state_margin``][ambient.quadrotor.Quadrotor.state_margin]), never ``success``.
@@ -130,6 +135,7 @@ class Quadrotor(AbstractSystem):
     f_min: jax.Array
     f_max: jax.Array
     position_bound: jax.Array
+    yaw_first: jax.Array
     state_dim: int = eqx.field(static=True)
     input_dim: int = eqx.field(static=True)
 
@@ -144,6 +150,7 @@ class Quadrotor(AbstractSystem):
         k_e: float = 1.0,
         f_max: float | None = None,
         position_bound: float = 100.0,
+        saturation: str = "clip",
     ):
         inertia = LEE_INERTIA if inertia is None else inertia
         inertia = concrete_matrix("inertia", inertia, (3, 3))
@@ -160,6 +167,9 @@ class Quadrotor(AbstractSystem):
         self.f_min = jnp.asarray(0.0 if limited else -np.inf)
         self.f_max = jnp.asarray(positive_number("f_max", f_max) if limited else np.inf)
         self.position_bound = jnp.asarray(positive_number("position_bound", position_bound))
+        if saturation not in ("clip", "yaw_first"):
+            raise ArgumentError(f"saturation must be 'clip' or 'yaw_first', got {saturation!r}.")
+        self.yaw_first = jnp.asarray(saturation == "yaw_first")
         self.state_dim, self.input_dim = 18, 4
 
     # -- the manifold: the rigid body's SO(3) part ---------------------------------------
@@ -230,8 +240,18 @@ class Quadrotor(AbstractSystem):
     def applied_rotor_thrusts(self, u) -> jax.Array:
         """The rotor thrusts delivered for input ``u``:
         [``rotor_thrusts``][ambient.quadrotor.Quadrotor.rotor_thrusts], clipped to ``[0, f_max]``
-        with rotor limits. Shape ``(4,)``."""
-        return jnp.clip(self.rotor_thrusts(u), self.f_min, self.f_max)
+        with rotor limits, after giving up yaw torque first with ``saturation="yaw_first"``.
+        Shape ``(4,)``."""
+        u = check_shape("u", u, (4,))
+        full = self.rotor_thrusts(u)
+        base = self.rotor_thrusts(u.at[3].set(0.0))  # (f, M1, M2) alone
+        yaw = full - base  # what the yaw torque adds to each rotor
+        # Largest s in [0, 1] with f_min <= base + s yaw <= f_max on every rotor.
+        room = jnp.where(yaw > 0, self.f_max - base, self.f_min - base)
+        ratio = jnp.where(yaw != 0, room / jnp.where(yaw != 0, yaw, 1.0), jnp.inf)
+        s = jnp.clip(jnp.min(ratio), 0.0, 1.0)
+        kept = jnp.where(self.yaw_first, base + s * yaw, full)
+        return jnp.clip(kept, self.f_min, self.f_max)
 
     def applied_input(self, u) -> jax.Array:
         """``(f, M)`` that acts on the body, shape ``(4,)``: ``u`` itself without rotor limits,
