@@ -21,7 +21,7 @@ from . import compile as _compile
 from . import fixed_step as _fixed_step
 from . import scalarize as _scalarize
 from .sampled import SampledSolver, check_sampling, snap_to_steps
-from .status import SUCCESS, solver_code
+from .status import MAX_STEPS, NON_FINITE, SUCCESS, solver_code
 
 
 class Integrator(eqx.Module):
@@ -147,15 +147,36 @@ def _integrate(system, controller, x0, ts, integrator: Integrator, scalarized: b
         throw=False,
         adjoint=diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint,
     )
-    return _solution(
-        controller, ts, stack(sol.ys), n, solver_code(sol.result), sol.stats["num_steps"]
-    )
+    ys = stack(sol.ys)
+    code = _blame_the_field(field, solver_code(sol.result), ts, y0, ys)
+    return _solution(controller, ts, ys, n, code, sol.stats["num_steps"])
 
 
 def _solution(controller, ts, ys, n, code, n_steps) -> Solution:
     xs, zs = ys[:, :n], ys[:, n:]  # ys: (T, n + p)
     us = jax.vmap(controller)(ts, xs, zs)
     return Solution(xs, zs, us, code, jnp.asarray(n_steps))
+
+
+#: Times at which the field is probed after the last finite save of a run that hit max_steps.
+_PROBES = 9
+
+
+def _blame_the_field(field, code, ts, y0, ys):
+    """``NON_FINITE`` for a run that hit ``max_steps`` because the field (the controller's
+    output, mostly) is NaN or infinite where it stalled: an adaptive solver rejects every
+    step into such a region until its step limit. The field is probed at the last finite
+    saved state (``y0`` if none), at times up to the next save time; any other code is
+    returned as it is."""
+    finite = jnp.all(jnp.isfinite(ys), axis=1)
+    k = jnp.where(finite[0], jnp.argmin(jnp.append(finite, False)) - 1, -1)
+    y_k = jnp.where(k >= 0, ys[jnp.maximum(k, 0)], y0)
+    t_k = ts[jnp.maximum(k, 0)]
+    t_next = ts[jnp.clip(k + 1, 0, ts.shape[0] - 1)]
+    probe = jax.vmap(lambda t: jnp.all(jnp.isfinite(field(t, y_k))))(
+        jnp.linspace(t_k, t_next, _PROBES)
+    )
+    return jnp.where((code == MAX_STEPS) & ~jnp.all(probe), NON_FINITE, code)
 
 
 def _same(ys):
