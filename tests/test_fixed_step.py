@@ -14,7 +14,7 @@ import numpy as np
 import ambient
 from ambient import rigid_body as rb
 from ambient._simulation import fixed_step
-from ambient._simulation.solve import Integrator, _integrate
+from ambient._simulation.solve import Integrator, integrate
 
 SYS = rb.RigidBody(k_e=1.0)
 PD = rb.PDStabilizer(np.diag([-1.0, -1.0, 1.0]), 4.0, 2.0)
@@ -44,7 +44,7 @@ def test_lean_path_equals_diffeqsolve_to_rounding_and_in_gradient():
     assert lean.steps_per_save == 10
 
     def final(x0, integrator):
-        return _integrate(SYS, PD, x0, TS, integrator, False)
+        return integrate(SYS, PD, x0, TS, integrator, False)
 
     a, b = (eqx.filter_jit(final)(X0, i) for i in (lean, _integrator()))
     for name in ("xs", "zs", "us"):

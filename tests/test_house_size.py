@@ -10,9 +10,6 @@ import ambient
 
 ROOT = pathlib.Path(ambient.__file__).parent
 MAX_LINES = 60
-#: Functions of other rooms still over the limit (issue 15); the stages of the data path
-#: (_simulation, _batch, _tune) have none.
-KNOWN_LONG = {"_core/constrained.py:ConstrainedSystem.__init__"}
 
 
 def _code_lines(fn: ast.FunctionDef | ast.AsyncFunctionDef) -> int:
@@ -45,10 +42,7 @@ def _long_functions() -> dict[str, int]:
 
 
 def test_no_function_is_over_60_lines():
-    long = _long_functions()
-    assert {k: v for k, v in long.items() if k not in KNOWN_LONG} == {}
-    stages = [k for k in long if k.split("/")[0] in ("_simulation", "_batch", "_tune")]
-    assert stages == []
+    assert _long_functions() == {}
 
 
 def test_the_line_count_sees_a_long_function():

@@ -54,6 +54,28 @@ def test_a_controller_turning_nan_ends_the_run_non_finite(options):
     np.testing.assert_allclose(batch.t_failure, 1.1)
 
 
+class ExplainedNaN(NaNAfterOne, ambient.AbstractExplainingController):
+    """The same law, which names its singular point (from t = 1 on)."""
+
+    def explain_failure(self, t, x, z) -> str:
+        return f"singular from t = 1 (asked at t = {float(t):g})" if float(t) >= 1.0 else ""
+
+
+def test_a_run_message_carries_the_controller_explanation():
+    law = ExplainedNaN(NAN_PD.inner)
+    fixed = ambient.SolveOptions(solver=ambient.RK4(), dt=0.01)
+    traj = ambient.simulate(BODY, law, X0[0], TS, options=fixed, throw=False)
+    # Every saved control at a finite state is finite (the state is NaN from t = 1.1), so the
+    # law is asked at the last finite state, saved at t = 1.
+    assert traj.status == "non_finite"
+    assert traj.explanation == "singular from t = 1 (asked at t = 1)"
+    with pytest.raises(ambient.SimulationError, match=r"does this too\)\. singular from t = 1"):
+        ambient.simulate(BODY, law, X0[0], TS, options=fixed)
+    # The plain law has no account to give.
+    plain = ambient.simulate(BODY, NAN_PD, X0[0], TS, options=fixed, throw=False)
+    assert plain.explanation == "" and plain.message.endswith("does this too).")
+
+
 @pytest.fixture(scope="module")
 def lee_at_zero_force():
     # Hovering reference, and a start falling at v = -(m g / k_v) e3: Lee's force command
@@ -73,6 +95,7 @@ def test_lee_at_zero_commanded_force_is_non_finite_from_the_start(lee_at_zero_fo
     # Adaptive: the solver rejects every step into the NaN; it is named, not "max_steps".
     traj = ambient.simulate(q, lee, x0, ts, throw=False)
     assert traj.status == "non_finite" and traj.t_failure == 0.0
+    assert "commanded force" in traj.message and "vanishes" in traj.message
     # Fixed steps: the first step is NaN, so the failure is at the first save after the start
     # (the start itself is saved as given on the fixed-step grid path).
     fixed = ambient.SolveOptions(solver=ambient.RK4(), dt=0.01)

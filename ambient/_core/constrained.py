@@ -128,23 +128,8 @@ class ConstrainedSystem(AbstractSystem):
             )
         q = fshape[0]
         S_arr = _constraint_weight(S, q)
-        if manifold_dim is None:
-            manifold_dim = n - q
-        manifold_dim = positive_int("manifold_dim", manifold_dim, least=0)
-        if not 0 <= manifold_dim < n or n - manifold_dim > q:
-            raise ArgumentError(
-                f"manifold_dim must satisfy max(0, n - q) <= manifold_dim < n = {n} with "
-                f"q = {q} constraints, got {manifold_dim}."
-            )
-        layout = StateLayout.flat(n) if layout is None else layout
-        if not isinstance(layout, StateLayout):
-            raise ArgumentTypeError(
-                f"layout must be an ambient.StateLayout, got {describe(layout)}."
-            )
-        if layout.size != n:
-            raise ShapeError(
-                f"layout describes states of size {layout.size}, but state_dim is {n}."
-            )
+        manifold_dim = _manifold_dim(manifold_dim, n, q)
+        layout = _layout(layout, n)
         self.user_dynamics = dynamics
         self.user_constraint = constraint
         self.S = jnp.asarray(S_arr)
@@ -180,3 +165,26 @@ class ConstrainedSystem(AbstractSystem):
     def state_margin(self, x, x_ref) -> jax.Array:
         """No state bounds: ``inf``."""
         return jnp.asarray(jnp.inf)
+
+
+def _manifold_dim(manifold_dim, n: int, q: int) -> int:
+    """``dim M``, default ``n - q``; ``max(0, n - q) <= dim M < n``."""
+    if manifold_dim is None:
+        manifold_dim = n - q
+    manifold_dim = positive_int("manifold_dim", manifold_dim, least=0)
+    if not 0 <= manifold_dim < n or n - manifold_dim > q:
+        raise ArgumentError(
+            f"manifold_dim must satisfy max(0, n - q) <= manifold_dim < n = {n} with "
+            f"q = {q} constraints, got {manifold_dim}."
+        )
+    return int(manifold_dim)
+
+
+def _layout(layout, n: int) -> StateLayout:
+    """The user's layout (default: one flat component), of size ``n``."""
+    layout = StateLayout.flat(n) if layout is None else layout
+    if not isinstance(layout, StateLayout):
+        raise ArgumentTypeError(f"layout must be an ambient.StateLayout, got {describe(layout)}.")
+    if layout.size != n:
+        raise ShapeError(f"layout describes states of size {layout.size}, but state_dim is {n}.")
+    return layout

@@ -100,7 +100,7 @@ def solve(
     integrator = _fixed_step.on_grid(integrator, ts)
     if scalarized and sample_period(controller) is None:
         try:
-            return _integrate(system, controller, x0, ts, integrator, True)
+            return integrate(system, controller, x0, ts, integrator, True)
         except _scalarize.Unsupported as e:
             _scalarize.warn_fallback(str(e))
     # The lean path's own compiler options apply at the top level; inside a caller's trace
@@ -110,7 +110,10 @@ def solve(
     return run(system, controller, x0, ts, integrator, False)
 
 
-def _integrate(system, controller, x0, ts, integrator: Integrator, scalarized: bool):
+def integrate(system, controller, x0, ts, integrator: Integrator, scalarized: bool):
+    """One integration along the path ``integrator`` names (lean fixed-step when
+    ``integrator.steps_per_save`` is set, else ``diffeqsolve``), without ``solve``'s choice
+    of path or its fallback; raises ``scalarize.Unsupported`` when ``scalarized`` fails."""
     n = x0.shape[0]
     field = closed_loop_field(system, controller)
     z0 = controller.init_state()
@@ -183,5 +186,5 @@ def _same(ys):
     return ys
 
 
-_integrate_jit = eqx.filter_jit(_integrate)
-_integrate_lean_jit = _compile.filter_jit(_integrate, _compile.LEAN_COMPILER_OPTIONS)
+_integrate_jit = eqx.filter_jit(integrate)
+_integrate_lean_jit = _compile.filter_jit(integrate, _compile.LEAN_COMPILER_OPTIONS)

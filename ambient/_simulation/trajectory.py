@@ -11,6 +11,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._core.controller import explain_failure
 from .._core.layout import StateLayout
 from .._errors import UnknownKeyError
 from .status import Status, classify, run_status
@@ -79,6 +80,7 @@ class Trajectory:
     n_steps: int | None = None
     max_steps: int | None = None
     drift_tol: float | None = None
+    explanation: str = ""
 
     @classmethod
     def from_arrays(
@@ -123,6 +125,7 @@ class Trajectory:
             n_steps=n_steps,
             max_steps=None if options is None else options.max_steps,
             drift_tol=drift_tol,
+            explanation=_explain(controller, run_status(status), ts, xs, np.asarray(zs), us),
         )
 
     @property
@@ -142,10 +145,11 @@ class Trajectory:
                 "an adaptive solver's steps shrink as the state grows without bound."
             )
         if self.status == "non_finite":
+            why = f" {self.explanation}" if self.explanation else ""
             return (
                 f"{head}: the state is non-finite from t = {self.t_failure:g}{last} (a "
                 "controller whose output is NaN or infinite there, at a singular point of "
-                "its law, does this too)."
+                f"its law, does this too).{why}"
             )
         if self.status == "left_manifold":
             errs = self.manifold_errors
@@ -225,3 +229,18 @@ class Trajectory:
         from .. import plot
 
         return plot.plot_states(self, **kwargs)
+
+
+def _explain(controller, status: Status, ts, xs, zs, us) -> str:
+    """For a ``non_finite`` run, the controller's own account
+    ([``explain_failure``][ambient.AbstractExplainingController.explain_failure]) at the first
+    saved point whose state is finite and whose control is not, else at the last finite
+    state; ``""`` otherwise."""
+    if status != Status.NON_FINITE:
+        return ""
+    finite = np.all(np.isfinite(xs), axis=1) & np.all(np.isfinite(zs), axis=1)
+    if not finite.any():
+        return ""
+    bad_u = finite & ~np.all(np.isfinite(np.asarray(us)), axis=1)
+    k = int(np.argmax(bad_u)) if bad_u.any() else int(np.nonzero(finite)[0][-1])
+    return explain_failure(controller, ts[k], jnp.asarray(xs[k]), jnp.asarray(zs[k]))
