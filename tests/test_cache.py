@@ -72,6 +72,7 @@ def _run_here() -> dict:
     return {"x": np.asarray(namespace["final"]).tolist()}
 
 
+@pytest.mark.slow  # two fresh interpreters
 def test_a_second_process_reuses_the_cache_and_the_cache_changes_no_result(tmp_path):
     cache = tmp_path / "cache"
     first, second = _run(str(cache)), _run(str(cache))

@@ -169,6 +169,7 @@ CHECKS = {
 }
 
 
+@pytest.mark.slow  # every page's code; CI's mkdocs build runs it too
 @pytest.mark.parametrize("page", PAGES, ids=_rel)
 def test_page_code_runs_makes_its_figures_and_says_what_the_page_claims(page, tmp_path):
     ns, out = hooks.run_page(page, tmp_path)

@@ -87,6 +87,7 @@ def runs():
     return {"mekf": stats(est.MEKF(SENSORS)), "ekf": stats(est.AmbientEKF(SENSORS))}
 
 
+@pytest.mark.slow  # NEES over many filter runs
 def test_filters_are_consistent(runs):
     # The run-averaged NEES at one time is chi2(3 RUNS) / RUNS for a consistent filter; the
     # time average after 10 s must lie in that (wider-than-needed) 95% band.

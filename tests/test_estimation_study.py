@@ -15,6 +15,9 @@ from ambient import estimation as est
 from ambient.cli.reproduce import reproduce_estimation
 from ambient.experiments import estimation as study
 
+# Slow set (CI runs it too): the study end to end, compiling every estimator.
+pytestmark = pytest.mark.slow
+
 HEADER = "estimator,rmse_deg,rmse_after_10s_deg,nees_mean,converged_from_179_deg,us_per_update"
 
 

@@ -10,6 +10,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 import ambient
 from ambient import rigid_body as rb
@@ -39,6 +40,7 @@ def test_grid_takes_only_fixed_steps_on_the_save_grid():
     assert jax.jit(lambda t: fixed_step.grid(_integrator(), t) is None)(TS)  # traced ts
 
 
+@pytest.mark.slow  # gradient through both paths
 def test_lean_path_equals_diffeqsolve_to_rounding_and_in_gradient():
     lean = fixed_step.on_grid(_integrator(), TS)
     assert lean.steps_per_save == 10

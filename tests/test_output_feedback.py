@@ -81,6 +81,7 @@ def noiseless_runs(setup):
     return full, runs
 
 
+@pytest.mark.slow  # compiles both estimators' loops
 @pytest.mark.parametrize("name", ["ekf", "observer"])
 def test_zero_noise_perfect_start_follows_full_state(noiseless_runs, name):
     full, runs = noiseless_runs
@@ -92,6 +93,7 @@ def test_zero_noise_perfect_start_follows_full_state(noiseless_runs, name):
     assert traj.status == "success"
 
 
+@pytest.mark.slow  # a batch and single runs of the sampled loop
 def test_batch_rows_rerun_alone(setup):
     system, controller, x0 = setup
     sensors = est.benchmark_sensors()

@@ -8,10 +8,14 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 import ambient
 from ambient import estimation as est
 from ambient.experiments import stabilization_setup
+
+# Slow set (CI runs it too): reverse mode through the noisy sampled loop.
+pytestmark = pytest.mark.slow
 
 TS = np.linspace(0.0, 0.3, 31)
 

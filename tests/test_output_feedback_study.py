@@ -11,6 +11,9 @@ import pytest
 from ambient.experiments import run_output_feedback, write_output_feedback
 from ambient.experiments.output_feedback import CSV_HEADER, LOOPS, THRESHOLD_DEG
 
+# Slow set (CI runs it too): the study end to end.
+pytestmark = pytest.mark.slow
+
 
 @pytest.fixture(scope="module")
 def study():

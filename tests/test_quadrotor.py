@@ -177,6 +177,7 @@ def test_hover_lqr_holds_a_yaw():
     np.testing.assert_allclose(ev, ev0, atol=1e-7)
 
 
+@pytest.mark.slow  # a TV-LQR design and a flight
 def test_tvlqr_past_its_horizon_is_the_infinite_horizon_lqr_at_the_final_point():
     # Along the hover reference the frozen linearization is the hover one: past t1 = 1 the
     # TV-LQR is the hover LQR (gain from SciPy's Riccati solve on the closed form), and a

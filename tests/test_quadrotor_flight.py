@@ -48,6 +48,7 @@ def _csv(path):
     return header, np.loadtxt(path, delimiter=",", skiprows=1)
 
 
+@pytest.mark.slow  # runs `ambient reproduce quadrotor`
 @pytest.mark.parametrize("name", ["case1", "case2"])
 def test_reproduce_writes_the_csv_on_lee_grid_and_a_png(out, name):
     header, data = _csv(out / f"quadrotor_{name}.csv")

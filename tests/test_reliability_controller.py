@@ -88,6 +88,7 @@ def lee_at_zero_force():
     return q, lee, x0
 
 
+@pytest.mark.slow  # compiles Lee's controller three times
 def test_lee_at_zero_commanded_force_is_non_finite_from_the_start(lee_at_zero_force):
     q, lee, x0 = lee_at_zero_force
     assert np.all(np.isnan(np.asarray(lee(0.0, jnp.asarray(x0), jnp.zeros(0)))[1:]))

@@ -73,6 +73,7 @@ def test_trajectory_cost_is_the_trapezoid_of_the_running_cost_of_a_simulation(x0
     np.testing.assert_allclose(float(cost(BODY, LQR)), per.mean(), rtol=1e-14)
 
 
+@pytest.mark.slow  # reverse mode plus central differences
 def test_gradient_agrees_with_central_differences(x0s, cost):
     value, (g_sys, g_ctrl) = cost.value_and_grad(BODY, LQR)
     np.testing.assert_allclose(float(value), float(forward(cost, BODY, LQR)), rtol=1e-14)
@@ -344,6 +345,7 @@ def test_tune_checks_its_arguments(cost):
         ambient.tune(par, BODY, LQR, cost, steps=1, on_non_finite="ignore")
 
 
+@pytest.mark.slow  # compiles tune's step twice
 def test_tune_stops_naming_the_step_where_the_cost_turns_nan(x0s):
     # RK4 at dt = 0.5: gains 1000 times the LQR's blow up (as above). Starting there fails at
     # step 0; Adam's first step of about 100 on the raw weights fails at step 1. (At this step
