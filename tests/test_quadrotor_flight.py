@@ -2,7 +2,8 @@
 ``ambient reproduce quadrotor``; Lee's ``Omega_c`` and ``dOmega_c`` against finite
 differences along the simulated closed loop; the Monte-Carlo path on a tiny batch.
 
-One reproduce run (module fixture) compiles the closed loops; the other tests reuse them.
+One reproduce run (module fixture) compiles the closed loops; the other tests reuse them, all
+in the slow set (CI runs it; `-m slow`).
 """
 
 from __future__ import annotations
@@ -59,6 +60,7 @@ def test_reproduce_writes_the_csv_on_lee_grid_and_a_png(out, name):
     assert img.shape[0] > 800 and img[..., :3].std() > 0.05
 
 
+@pytest.mark.slow  # reads the module's reproduce run
 def test_case_1_lee_converges_by_t5_and_tv_lqr_by_t10(out):
     _, d = _csv(out / "quadrotor_case1.csv")
     t, lee_x, lee_R, _, amb_x, _, _ = d.T
@@ -73,6 +75,7 @@ def _settle_time(t, err, tol=0.02):
     return t[np.nonzero(err >= tol)[0].max() + 1]
 
 
+@pytest.mark.slow  # reads the module's reproduce run
 def test_case_1_tv_lqr_converges_to_1e_8_and_settles_within_1_2_of_lee(out):
     # From Lee's initial state the TV-LQR converges below 1e-8 by 10 s (it stopped at 1.4e-4
     # with yaw priced at the rotor thrust it takes: the slow yaw mode held the position error).
@@ -82,6 +85,7 @@ def test_case_1_tv_lqr_converges_to_1e_8_and_settles_within_1_2_of_lee(out):
     assert _settle_time(t, amb_x) <= 1.2 * _settle_time(t, lee_x)
 
 
+@pytest.mark.slow  # reads the module's reproduce run
 def test_case_1_tv_lqr_from_the_exact_initial_state_stays_at_solver_tolerance(out):
     plant, ctrl, _, ts = EX.ambient_setup(1)
     x_d0 = EX.case_reference(1, plant).state(0.0)
@@ -90,6 +94,7 @@ def test_case_1_tv_lqr_from_the_exact_initial_state_stays_at_solver_tolerance(ou
     assert traj.metrics["err_x"].max() < 1e-9 and traj.metrics["err_R"].max() < 1e-9
 
 
+@pytest.mark.slow  # reads the module's reproduce run
 def test_case_2_lee_turns_over_with_negative_thrust_first(out):
     _, d = _csv(out / "quadrotor_case2.csv")
     t, lee_x, _, lee_f, amb_x, _, _ = d.T
@@ -128,6 +133,7 @@ def test_rotor_limits_leave_lee_in_free_fall_in_case_2(limited_case_2, tmp_path)
     assert img[..., :3].std() > 0.05
 
 
+@pytest.mark.slow  # reads the module's reproduce run
 def test_summary_records_residuals_and_rotor_demand(out):
     report = json.loads((out / "quadrotor_summary.json").read_text())
     hover = report["hover_linearization"]
@@ -156,6 +162,7 @@ def _vee(a):
     return 0.5 * np.array([a[2, 1] - a[1, 2], a[0, 2] - a[2, 0], a[1, 0] - a[0, 1]])
 
 
+@pytest.mark.slow  # reads the module's reproduce run
 @pytest.mark.parametrize("case", [1, 2])
 def test_commanded_rate_and_its_derivative_match_finite_differences(out, case):
     plant, ctrl, x0, ts = EX.lee_setup(case)  # the closed loop the fixture compiled

@@ -95,10 +95,12 @@ class Trajectory:
         *,
         n_steps: int | None = None,
         options=None,
+        x0=None,
     ) -> Trajectory:
         """Wrap a solve's arrays. ``code`` is the solver's verdict
         (``ambient._simulation.status.solver_code``); ``options`` the
-        [``SolveOptions``][ambient.SolveOptions] of the run."""
+        [``SolveOptions``][ambient.SolveOptions] of the run; ``x0`` the initial state, where a
+        run that failed before any finite save asks its controller why."""
         drift_tol = None if options is None else options.drift_tol
         bound = jnp.asarray(np.inf if drift_tol is None else drift_tol, dtype=jnp.float64)
         x_refs, batched, drift, status, t_failure, max_drift = _references_and_metrics(
@@ -125,7 +127,7 @@ class Trajectory:
             n_steps=n_steps,
             max_steps=None if options is None else options.max_steps,
             drift_tol=drift_tol,
-            explanation=_explain(controller, run_status(status), ts, xs, np.asarray(zs), us),
+            explanation=_explain(controller, run_status(status), ts, xs, np.asarray(zs), us, x0),
         )
 
     @property
@@ -231,16 +233,19 @@ class Trajectory:
         return plot.plot_states(self, **kwargs)
 
 
-def _explain(controller, status: Status, ts, xs, zs, us) -> str:
+def _explain(controller, status: Status, ts, xs, zs, us, x0=None) -> str:
     """For a ``non_finite`` run, the controller's own account
     ([``explain_failure``][ambient.AbstractExplainingController.explain_failure]) at the first
     saved point whose state is finite and whose control is not, else at the last finite
-    state; ``""`` otherwise."""
+    state, else (no finite save: an adaptive solver fills a failed run with ``inf``) at
+    ``x0``; ``""`` otherwise."""
     if status != Status.NON_FINITE:
         return ""
     finite = np.all(np.isfinite(xs), axis=1) & np.all(np.isfinite(zs), axis=1)
     if not finite.any():
-        return ""
+        if x0 is None:
+            return ""
+        return explain_failure(controller, ts[0], jnp.asarray(x0), controller.init_state())
     bad_u = finite & ~np.all(np.isfinite(np.asarray(us)), axis=1)
     k = int(np.argmax(bad_u)) if bad_u.any() else int(np.nonzero(finite)[0][-1])
     return explain_failure(controller, ts[k], jnp.asarray(xs[k]), jnp.asarray(zs[k]))
