@@ -107,16 +107,20 @@ def test_generic_modules_name_no_model(name):
 
 
 # -- no import circle, namespaces included --------------------------------------------------
+def _absolute(node: ast.ImportFrom, package: str) -> str:
+    """The absolute module a ``from ... import`` names, read from inside ``package``."""
+    if not node.level:
+        return node.module or ""
+    base = package.split(".")[: len(package.split(".")) - (node.level - 1)]
+    return ".".join(base + ([node.module] if node.module else []))
+
+
 def _imports(name: str, path: pathlib.Path) -> set[str]:
     package = name if path.name == "__init__.py" else name.rpartition(".")[0]
     out: set[str] = set()
     for node in ast.parse(path.read_text()).body:  # what importing the module runs
         if isinstance(node, ast.ImportFrom):
-            if node.level:
-                base = package.split(".")[: len(package.split(".")) - (node.level - 1)]
-                mod = ".".join(base + ([node.module] if node.module else []))
-            else:
-                mod = node.module or ""
+            mod = _absolute(node, package)
             if not mod.startswith("ambient"):
                 continue
             if node.module is None or all(f"{mod}.{a.name}" in MODULES for a in node.names):
@@ -270,11 +274,7 @@ def test_no_private_name_is_imported_across_modules():
         for node in ast.walk(ast.parse(path.read_text())):
             if not isinstance(node, ast.ImportFrom):
                 continue
-            if node.level:
-                base = package.split(".")[: len(package.split(".")) - (node.level - 1)]
-                mod = ".".join(base + ([node.module] if node.module else []))
-            else:
-                mod = node.module or ""
+            mod = _absolute(node, package)
             if not mod.startswith("ambient"):
                 continue
             for alias in node.names:

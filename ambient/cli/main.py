@@ -13,6 +13,7 @@ import warnings
 
 from .._errors import AmbientError, AmbientWarning
 from . import sweep as _sweep_cli
+from .choices import EXPERIMENTS
 
 
 class _Parser(argparse.ArgumentParser):
@@ -41,22 +42,13 @@ def build_parser() -> argparse.ArgumentParser:
         "Lee 2010's two cases with Lee's controller and the ambient designs; "
         "'quadrotor-montecarlo' compares them from uniform attitudes (heavy: minutes); "
         "'estimation' runs the attitude-estimation study (heavy: tens of minutes at n = 1000); "
-        "'output-feedback'' closes Fig. 1's PD law on the ambient EKF and observer (heavy).",
+        "'output-feedback' closes Fig. 1's PD law on the ambient EKF and observer (heavy).",
     )
     rep.add_argument(
         "experiment",
         nargs="?",
         default="all",
-        choices=[
-            "all",
-            "stabilization",
-            "tracking",
-            "drift",
-            "quadrotor",
-            "quadrotor-montecarlo",
-            "estimation",
-            "output-feedback",
-        ],
+        choices=["all", *EXPERIMENTS],
         help="which figure (default: all = stabilization and tracking)",
     )
     rep.add_argument("--out", default="figures", help="output folder (default: figures)")

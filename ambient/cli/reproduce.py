@@ -29,17 +29,9 @@ from ..experiments.plots import (
     plot_quadrotor_case,
     plot_quadrotor_monte_carlo,
 )
+from .choices import EXPERIMENTS
 
 CSV_COLUMNS = ("err_R", "err_Omega", "drift")
-EXPERIMENTS = (
-    "stabilization",
-    "tracking",
-    "drift",
-    "quadrotor",
-    "quadrotor-montecarlo",
-    "estimation",
-    "output-feedback",
-)
 
 
 def _run(setup) -> Trajectory:
