@@ -106,7 +106,7 @@ def test_generic_modules_name_no_model(name):
             assert not MODEL_WORDS.search(text), f"{name}: the string {text!r} names a model"
 
 
-# -- no import circle, namespaces included --------------------------------------------------
+# -- no import circle ---------------------------------------------------------------------
 def _absolute(node: ast.ImportFrom, package: str) -> str:
     """The absolute module a ``from ... import`` names, read from inside ``package``."""
     if not node.level:
@@ -115,26 +115,39 @@ def _absolute(node: ast.ImportFrom, package: str) -> str:
     return ".".join(base + ([node.module] if node.module else []))
 
 
-def _imports(name: str, path: pathlib.Path) -> set[str]:
+def _imports(name: str, path: pathlib.Path, *, lazy: bool) -> set[str]:
+    """The ``ambient`` modules that importing ``name`` runs (``lazy=False``: its top-level
+    statements), or that it may ever import (``lazy=True``: inside functions too; never an
+    ``if TYPE_CHECKING:`` block, which does not run)."""
     package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+    tree = ast.parse(path.read_text())
+    skip = {
+        id(n)
+        for node in ast.walk(tree)
+        if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test)
+        for n in ast.walk(node)
+    }
     out: set[str] = set()
-    for node in ast.parse(path.read_text()).body:  # what importing the module runs
+    for node in ast.walk(tree) if lazy else tree.body:
+        if id(node) in skip:
+            continue
         if isinstance(node, ast.ImportFrom):
             mod = _absolute(node, package)
             if not mod.startswith("ambient"):
                 continue
-            if node.module is None or all(f"{mod}.{a.name}" in MODULES for a in node.names):
-                out |= {f"{mod}.{a.name}" for a in node.names if f"{mod}.{a.name}" in MODULES}
-            else:
+            subs = {f"{mod}.{a.name}" for a in node.names} & MODULES.keys()
+            out |= subs
+            # ``from pkg import sub`` runs pkg's __init__ first; at import time a partly
+            # initialised package is fine, so only the lazy graph counts it.
+            if node.module is not None and (lazy or len(subs) < len(node.names)):
                 out.add(mod)
         elif isinstance(node, ast.Import):
             out |= {a.name for a in node.names if a.name.startswith("ambient")}
     return {m if m in MODULES else m.rpartition(".")[0] for m in out} - {name}
 
 
-def test_no_import_circle_anywhere():
-    graph = {name: _imports(name, path) for name, path in MODULES.items() if name != "ambient"}
-    cycles = []
+def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    found: list[list[str]] = []
     state: dict[str, int] = {}
 
     def visit(node, stack):
@@ -143,33 +156,44 @@ def test_no_import_circle_anywhere():
             if nxt not in graph:
                 continue
             if state.get(nxt) == 1:
-                cycles.append(stack[stack.index(nxt) :] + [nxt])
+                found.append(stack[stack.index(nxt) :] + [nxt])
             elif nxt not in state:
-                visit(nxt, stack + [nxt])
+                visit(nxt, [*stack, nxt])
         state[node] = 2
 
     for node in sorted(graph):
         if node not in state:
             visit(node, [node])
-    assert cycles == []
+    return found
 
 
-def test_the_circle_check_sees_a_circle():
-    # The checker above on a known circle: a -> b -> a.
-    fake = {"x.a": {"x.b"}, "x.b": {"x.a"}}
-    seen = []
+def test_no_import_circle_at_import_time():
+    graph = {n: _imports(n, p, lazy=False) for n, p in MODULES.items() if n != "ambient"}
+    assert _cycles(graph) == []
 
-    def visit(node, stack, state):
-        state[node] = 1
-        for nxt in fake[node]:
-            if state.get(nxt) == 1:
-                seen.append(stack + [nxt])
-            elif nxt not in state:
-                visit(nxt, stack + [nxt], state)
-        state[node] = 2
 
-    visit("x.a", ["x.a"], {})
-    assert seen == [["x.a", "x.b", "x.a"]]
+def test_no_import_circle_anywhere_lazy_imports_included():
+    # The namespaces (the root and the public model packages) re-export; an import of the
+    # root from inside is refused by test_structure, so they are the graph's sources only.
+    namespaces = {"ambient", *(f"ambient.{m}" for m in MODELS), "ambient.experiments",
+                  "ambient.__main__"}  # fmt: skip
+    graph = {name: _imports(name, path, lazy=True) - namespaces for name, path in MODULES.items()}
+    assert _cycles(graph) == []
+
+
+def test_the_circle_search_finds_a_circle():
+    assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": set()}) == [["a", "b", "c", "a"]]
+    assert _cycles({"a": {"b"}, "b": set()}) == []
+
+
+def test_the_import_reader_sees_lazy_and_relative_imports(tmp_path):
+    src = "from . import solve\ndef f():\n    from ambient._batch import plan\n"
+    path = tmp_path / "mod.py"
+    path.write_text(src)
+    eager = _imports("ambient._simulation.mod", path, lazy=False)
+    assert eager == {"ambient._simulation.solve"}
+    lazy = _imports("ambient._simulation.mod", path, lazy=True)
+    assert lazy == eager | {"ambient._batch", "ambient._batch.plan"}
 
 
 # -- one import path per model ----------------------------------------------------------------

@@ -168,9 +168,9 @@ def _solve_chunk(spec: BatchSpec, x0s):
 
 _solve_chunk_jit = eqx.filter_jit(_solve_chunk)
 _solve_chunk_lean_jit = filter_jit(_solve_chunk, LEAN_COMPILER_OPTIONS)
-_solve_chunk_fast_jit = filter_jit(
-    _solve_chunk, {**LEAN_COMPILER_OPTIONS, **FAST_COMPILER_OPTIONS}
-)
+# Not the lean options: the fast path is chosen for long runs, where XLA's fusion emitters
+# pay for their compilation (benchmarks/README.md, "Fusion emitters on the fast path").
+_solve_chunk_fast_jit = filter_jit(_solve_chunk, FAST_COMPILER_OPTIONS)
 
 
 def solve_chunk(spec: BatchSpec, x0s) -> dict[str, np.ndarray]:

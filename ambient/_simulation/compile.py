@@ -18,9 +18,11 @@ from collections.abc import Callable, Mapping
 import equinox as eqx
 import jax
 
-#: XLA:CPU options of the lean fixed-step path's compilations and of the fast path's. Not of
-#: ``diffeqsolve``'s: the paper's adaptive figures stay bit for bit what they were (with these
-#: options the tracking figure moves by 7e-15).
+#: XLA:CPU options of the lean fixed-step path's compilations. Not of ``diffeqsolve``'s: the
+#: paper's adaptive figures stay bit for bit what they were (with these options the tracking
+#: figure moves by 7e-15). Not of the fast path's either: there the emitters' kernels run 1.6x
+#: faster (73 against 114 us per trajectory at N = 20,000) for 1 s more compilation, and the
+#: fast path is chosen for long runs.
 LEAN_COMPILER_OPTIONS: dict[str, bool | int] = {"xla_cpu_use_fusion_emitters": False}
 
 
