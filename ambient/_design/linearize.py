@@ -28,9 +28,9 @@ from .continuity import check_continuity
 from .linear_system import LinearSystem
 
 
-def _frozen(system: AbstractSystem, A, B, x0, u0) -> LinearSystem:
+def _frozen(system: AbstractSystem, A, B, x0, u0, J) -> LinearSystem:
     n, m = system.state_dim, system.input_dim
-    J = np.asarray(system.constraint_jacobian(x0))
+    J = np.asarray(J)
     return LinearSystem(
         np.asarray(A).reshape(n, n),
         np.asarray(B).reshape(n, m),
@@ -88,7 +88,7 @@ def linearize(
                 f"anyway, or linearize along a trajectory."
             )
     A, B = eqx.filter_jit(jacobians)(system, x0, u0)
-    return _frozen(system, A, B, x0, u0)
+    return _frozen(system, A, B, x0, u0, system.constraint_jacobian(x0))
 
 
 class TrajectoryLinearization(eqx.Module):
@@ -110,9 +110,14 @@ class TrajectoryLinearization(eqx.Module):
         """``dX~/du (x0(t), u0(t))``, shape ``(n, m)``."""
         return jax.jacfwd(self.system.vector_field, argnums=1)(self.x_ref(t), self.u_ref(t))
 
+    def jacobians(self, t) -> tuple[jax.Array, jax.Array]:
+        """``(A(t), B(t))`` from one evaluation of the reference (which, for a flat
+        reference, is most of the cost), shapes ``(n, n)`` and ``(n, m)``."""
+        return jacobians(self.system, self.x_ref(t), self.u_ref(t))
+
     def at(self, t) -> LinearSystem:
         """The frozen-time linear system at time ``t`` (concrete)."""
-        return _frozen(self.system, self.A(t), self.B(t), self.x_ref(t), self.u_ref(t))
+        return _frozen(self.system, *_at(self, jnp.asarray(t, dtype=jnp.float64)))
 
     def residuals(self, ts) -> dict[str, np.ndarray]:
         """At times ``ts`` (shape ``(T,)``): ``"dynamics"`` is ``||dx0/dt - X~(x0, u0)||``
@@ -122,6 +127,15 @@ class TrajectoryLinearization(eqx.Module):
         ts = jnp.asarray(ts, dtype=jnp.float64).reshape(-1)
         dyn, man = _residuals(self, ts)
         return {"dynamics": np.asarray(dyn), "manifold": np.asarray(man)}
+
+
+# One compilation, not the op-by-op dispatch of nested derivatives (8.8 s against about 2 s
+# for the quadrotor's flat reference).
+@eqx.filter_jit
+def _at(lin: TrajectoryLinearization, t):
+    x0, u0 = lin.x_ref(t), lin.u_ref(t)
+    A, B = jacobians(lin.system, x0, u0)
+    return A, B, x0, u0, lin.system.constraint_jacobian(x0)
 
 
 # Module level, so the compilation is cached by the linearization's structure (a closure

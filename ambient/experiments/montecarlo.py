@@ -95,15 +95,18 @@ def hover_controllers(model: Quadrotor, names=CONTROLLERS) -> dict:
     return out
 
 
-def _plants(scenario: str, n: int, seed: int):
+def _plants(scenario: str, n: int, seed: int) -> list[Quadrotor]:
+    # One plant per trajectory in every scenario, the same one n times where the plant is
+    # shared: the batches then have one structure, and each controller compiles once for all
+    # four scenarios instead of twice (14 s of the 54 s of a first run at n = 1).
     if scenario == "nominal":
-        return Quadrotor()
+        return [Quadrotor()] * n
     if scenario == "rotor_limits":
-        return Quadrotor(f_max=F_MAX)
+        return [Quadrotor(f_max=F_MAX)] * n
     if scenario == "mismatch":
         return sample_mismatched_plants(seed + 1, n)
     if scenario == "k_e=0":
-        return Quadrotor(k_e=0.0)
+        return [Quadrotor(k_e=0.0)] * n
     raise UnknownKeyError(f"Unknown scenario {scenario!r}; choose from {list(SCENARIOS)}.")
 
 
