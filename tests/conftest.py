@@ -7,13 +7,24 @@ so they can serve as independent references.
 from __future__ import annotations
 
 import os
+from pathlib import Path
 
 import hypothesis.strategies as st
 import numpy as np
 from hypothesis import HealthCheck, settings
 from scipy.spatial.transform import Rotation
 
-import ambient  # noqa: F401  (enables float64 before any test builds an array)
+import ambient  # (enables float64 before any test builds an array)
+
+# JAX's persistent compilation cache for the test run (issue 17): the two pytest-xdist workers
+# share the programs they compile, and a second run loads them instead of compiling them again.
+# The folder is in the checkout, so a fresh clone starts cold; AMBIENT_TEST_CACHE=0 runs
+# without it. Results are bit for bit the same either way (tests/test_cache.py).
+if os.environ.get("AMBIENT_TEST_CACHE", "1") != "0":
+    ambient.enable_compilation_cache(
+        Path(__file__).resolve().parent.parent / ".pytest_cache" / "ambient-jax",
+        min_compile_time=0.1,
+    )
 
 # JIT compilation makes first examples slow, so no per-example deadline. "ci" is the
 # default; "thorough" is for local runs: HYPOTHESIS_PROFILE=thorough pytest tests.

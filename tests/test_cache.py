@@ -11,7 +11,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 import ambient
@@ -22,7 +21,6 @@ cli_main = importlib.import_module("ambient.cli.main")
 # One short closed loop of the paper's Fig. 1 set-up (the README's example, 1 s).
 CLOSED_LOOP = """
 import jax.numpy as jnp
-import numpy as np
 import ambient
 
 rb = ambient.rigid_body
@@ -66,21 +64,15 @@ def _run(arg: str) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def _run_here() -> dict:
-    namespace: dict = {}
-    exec(CLOSED_LOOP, namespace)
-    return {"x": np.asarray(namespace["final"]).tolist()}
-
-
 @pytest.mark.slow  # two fresh interpreters
 def test_a_second_process_reuses_the_cache_and_the_cache_changes_no_result(tmp_path):
     cache = tmp_path / "cache"
     first, second = _run(str(cache)), _run(str(cache))
-    off = _run_here()  # this process has no persistent cache
+    off = _run("off")  # no persistent cache (this process may have the test run's)
     assert first["misses"] > 0 and first["hits"] == 0
     assert any(cache.iterdir()), "the first process wrote no cache entry"
     assert second["hits"] >= first["misses"] and second["misses"] == 0
-    assert first["dir"] == second["dir"] == str(cache) and ambient.compilation_cache_dir() is None
+    assert first["dir"] == second["dir"] == str(cache) and off["dir"] == "None"
     assert first["x"] == second["x"] == off["x"]  # bit for bit, as JSON floats round-trip
 
 
