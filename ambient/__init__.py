@@ -77,6 +77,7 @@ from ._errors import NotEquilibriumError as NotEquilibriumError
 from ._errors import NotOnManifoldError as NotOnManifoldError
 from ._errors import NotRegularError as NotRegularError
 from ._errors import NotStabilizableError as NotStabilizableError
+from ._errors import OutputPathError as OutputPathError
 from ._errors import PolePlacementError as PolePlacementError
 from ._errors import ReferenceTrajectoryError as ReferenceTrajectoryError
 from ._errors import SampleRateError as SampleRateError
@@ -85,6 +86,8 @@ from ._errors import SimulationError as SimulationError
 from ._errors import SweepFileError as SweepFileError
 from ._errors import SweepMismatchError as SweepMismatchError
 from ._errors import SweepNotFoundError as SweepNotFoundError
+from ._errors import SweepVanishedError as SweepVanishedError
+from ._errors import SweepWriteError as SweepWriteError
 from ._errors import TuningError as TuningError
 from ._errors import UnknownKeyError as UnknownKeyError
 from ._errors import UnstableStepError as UnstableStepError

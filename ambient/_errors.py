@@ -94,6 +94,29 @@ class FileAccessError(AmbientError, OSError):
     names the path and the cause. Also an ``OSError``."""
 
 
+class OutputPathError(FileAccessError):
+    """A file or directory cannot be written where asked: its directory is missing, a
+    directory stands where a file should be (or a file where a directory should be), or the
+    target is read-only; the message names the path and the fix. Also an ``OSError``."""
+
+
+class SweepWriteError(SweepFileError, OSError):
+    """The sweep directory stopped taking files while the sweep ran (deleted, replaced by a
+    file, made read-only, full). Nothing computed is lost: the sweep finishes in memory, and
+    ``result`` holds the [``BatchResult``][ambient.BatchResult] of every trajectory
+    (``directory`` is the directory). Also an ``OSError``."""
+
+    def __init__(self, message: str, *, directory=None, result=None):
+        super().__init__(message)
+        self.directory = directory
+        self.result = result
+
+
+class SweepVanishedError(SweepWriteError, SweepNotFoundError):
+    """A [``SweepWriteError``][ambient.SweepWriteError] whose directory was deleted. Also a
+    [``SweepNotFoundError``][ambient.SweepNotFoundError] and a ``FileNotFoundError``."""
+
+
 class MissingDependencyError(AmbientError, ImportError):
     """An optional dependency is not installed; the message names the extra to install. Also an
     ``ImportError``."""

@@ -6,6 +6,8 @@ concrete arrays and are skipped for tracers, so functions stay transformable.
 
 from __future__ import annotations
 
+import importlib
+import types
 from collections.abc import Sequence
 
 import jax
@@ -17,10 +19,29 @@ from ._errors import (
     ArgumentError,
     ArgumentTypeError,
     GainConditionError,
+    MissingDependencyError,
     NonFiniteError,
     ShapeError,
     UnknownKeyError,
 )
+
+
+def require(module: str, extra: str, *, by: str, name: str | None = None) -> types.ModuleType:
+    """The optional dependency ``module``, imported now (``"ahrs"``, ``"dask.distributed"``).
+
+    **Arguments:** ``extra``, the extra of ``ambient-control`` that installs it; ``by``, what
+    needs it, for the message (``"ambient.interop.ahrs"``); ``name``, how the message names
+    the package (default ``module``).
+
+    **Raises:** [``MissingDependencyError``][ambient.MissingDependencyError] (an
+    ``ImportError``) naming the extra to install, when it cannot be imported.
+    """
+    try:
+        return importlib.import_module(module)
+    except ImportError as e:
+        raise MissingDependencyError(
+            f'{by} needs {name or module}: pip install "ambient-control[{extra}]".'
+        ) from e
 
 
 def is_concrete(x) -> bool:

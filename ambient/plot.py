@@ -11,6 +11,8 @@ from collections.abc import Mapping, Sequence
 import matplotlib.pyplot as plt
 import numpy as np
 
+from ._files import writing
+
 
 def plot_trajectory(
     traj,
@@ -170,9 +172,15 @@ def plot_verification(report, *, bins: int = 30, title: str | None = None):
 
 
 def save(fig, path) -> None:
-    """Save and close a figure."""
-    fig.savefig(path, dpi=150)
-    plt.close(fig)
+    """Save and close a figure (closed also when it cannot be saved).
+
+    **Raises:** [``OutputPathError``][ambient.OutputPathError] when ``path`` cannot be written
+    (its directory missing, a directory in its place, read-only)."""
+    try:
+        with writing(path, "figure"):
+            fig.savefig(path, dpi=150)
+    finally:
+        plt.close(fig)
 
 
 def plot_tuning(results, *, ax=None, title: str | None = None):

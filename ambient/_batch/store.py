@@ -11,6 +11,7 @@ waits, then resumes from the first one's chunks.
 from __future__ import annotations
 
 import dataclasses
+import errno
 import functools
 import hashlib
 import io
@@ -26,7 +27,14 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from .._errors import AmbientWarning, SweepFileError, SweepMismatchError, SweepNotFoundError
+from .._errors import (
+    AmbientWarning,
+    SweepFileError,
+    SweepMismatchError,
+    SweepVanishedError,
+    SweepWriteError,
+)
+from .._files import output_error
 
 try:  # POSIX; elsewhere sweeps run without a lock
     import fcntl
@@ -77,8 +85,15 @@ class Store:
 
     def __init__(self, directory: Path, params: dict, *, notes: list[str] | None = None):
         self.directory = directory
-        directory.mkdir(parents=True, exist_ok=True)
         self.path = directory / MANIFEST
+        # The first OSError met writing here; from then on the sweep goes on in memory
+        # (``error`` is raised at the end, with the result).
+        self.failure: OSError | None = None
+        self.written: list[str] = []
+        try:
+            directory.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise output_error(directory, e, "sweep directory", directory=True) from None
         self._lock = _Lock(directory / LOCK)
         try:
             self.params = params
@@ -90,7 +105,10 @@ class Store:
                 self.notes = old.get("not_fingerprinted", self.notes)
             else:
                 self.table = {}
-                self._write_manifest()
+                try:
+                    self._write_manifest()
+                except OSError as e:
+                    raise output_error(self.path, e, "sweep manifest") from None
             self._pending = 0
             if self._lock.held:  # no sweep is writing here now: temporaries are stale
                 for stale in directory.glob(".*.tmp"):
@@ -136,27 +154,89 @@ class Store:
         return out
 
     def write_chunk(self, i: int, arrays: dict[str, np.ndarray], rows: tuple[int, int]) -> None:
-        """Write chunk ``i`` (rows ``lo:hi``) and record its checksum in the manifest."""
-        buf = io.BytesIO()
-        np.savez(buf, **arrays)  # type: ignore[arg-type]
-        data = buf.getvalue()
+        """Write chunk ``i`` (rows ``lo:hi``) and record its checksum in the manifest. Once
+        the directory cannot be written (``failure``), nothing more is written: the sweep
+        goes on in memory, after one [``AmbientWarning``][ambient.AmbientWarning]."""
+        if self.failure is not None:
+            return
         name = self.chunk_name(i)
-        _atomic_write(self.directory / name, lambda f: f.write(data))
-        self.table[name] = {"rows": [int(rows[0]), int(rows[1])], "sha256": _sha256(data)}
-        self._pending += 1
-        # Rewriting the manifest costs its size; after ~100 chunks it is rewritten every 1%
-        # of them, so the total stays linear. A chunk written after the last rewrite has no
-        # entry if the run is killed, and is then recomputed, never trusted.
-        if self._pending >= max(1, len(self.table) // 100):
-            self._write_manifest()
+        try:
+            buf = io.BytesIO()
+            np.savez(buf, **arrays)  # type: ignore[arg-type]
+            data = buf.getvalue()
+            _atomic_write(self.directory / name, lambda f: f.write(data))
+            self.written.append(name)
+            self.table[name] = {"rows": [int(rows[0]), int(rows[1])], "sha256": _sha256(data)}
+            self._pending += 1
+            # Rewriting the manifest costs its size; after ~100 chunks it is rewritten every
+            # 1% of them, so the total stays linear. A chunk written after the last rewrite
+            # has no entry if the run is killed, and is then recomputed, never trusted.
+            if self._pending >= max(1, len(self.table) // 100):
+                self._write_manifest()
+        except OSError as e:
+            self._fail(e)
 
     def close(self) -> None:
-        """Record every checksum and release the lock."""
+        """Record every checksum, check that the directory still holds this sweep's files
+        (``failure`` is set if not) and release the lock."""
         try:
-            if self._pending:
+            if self.failure is None and self._pending:
                 self._write_manifest()
+            gone = [n for n in (MANIFEST, *self.written) if not (self.directory / n).is_file()]
+            if self.failure is None and gone:  # deleted after the last write
+                missing = str(self.directory / gone[0])
+                self._fail(FileNotFoundError(errno.ENOENT, "No such file", missing), warn=False)
+        except OSError as e:
+            self._fail(e, warn=False)
         finally:
             self._lock.release()
+
+    def _fail(self, e: OSError, *, warn: bool = True) -> None:
+        if self.failure is not None:
+            return
+        self.failure = e
+        if warn:
+            warnings.warn(
+                f"The sweep directory {self.directory} cannot be written ({e.strerror or e}): "
+                "the sweep goes on in memory, and its result comes with the error raised at "
+                "the end.",
+                AmbientWarning,
+                stacklevel=7,  # the caller of simulate_batch (via run_plan and its executor)
+            )
+
+    def error(self, result) -> SweepWriteError:
+        """The error that ends a sweep whose directory failed (``failure``), carrying
+        ``result``, the [``BatchResult``][ambient.BatchResult] computed in memory."""
+        d, e = self.directory, self.failure
+        keep = (
+            "Nothing is lost: every trajectory was computed in memory, and this error's "
+            "`.result` holds the BatchResult (`except ambient.SweepWriteError as e: result = "
+            "e.result`). To have the sweep on disk, rerun it with a directory that can be "
+            "written: it resumes from the chunks there."
+        )
+        if not os.path.lexists(d):
+            return SweepVanishedError(
+                f"The sweep directory {d} vanished (it was deleted) while the sweep ran, so "
+                f"its chunks are not on disk. {keep}",
+                directory=d,
+                result=result,
+            )
+        if not d.is_dir():
+            why = "was replaced by a file"
+        elif isinstance(e, FileNotFoundError):
+            why = f"lost its files ({e.filename} is missing)"
+        elif isinstance(e, PermissionError):
+            why = f"became read-only ({e.strerror})"
+        else:
+            why = f"could not be written ({e.strerror or e})" if e is not None else "failed"
+        err = SweepWriteError(
+            f"The sweep directory {d} {why} while the sweep ran, so its chunks are not all on "
+            f"disk. {keep}",
+            directory=d,
+            result=result,
+        )
+        err.errno = getattr(e, "errno", None)
+        return err
 
     def _write_manifest(self) -> None:
         manifest = {
@@ -221,6 +301,8 @@ class _Lock:
         if self.fd is not None and fcntl is not None:
             try:
                 self.path.unlink(missing_ok=True)
+            except OSError:  # the directory is gone or was replaced: nothing to remove
+                pass
             finally:
                 fcntl.flock(self.fd, fcntl.LOCK_UN)
                 os.close(self.fd)
@@ -404,13 +486,7 @@ def _sha256(data: bytes) -> str:
 def _atomic_write(path: Path, write: Callable) -> None:
     """Write through a temporary file in the same directory, then ``os.replace`` it, so a
     reader never sees a partial file."""
-    try:
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    except FileNotFoundError:
-        raise SweepNotFoundError(
-            f"The sweep directory {path.parent} vanished while the sweep ran, so {path.name} "
-            "cannot be written. Rerun with the same arguments: it recomputes what is missing."
-        ) from None
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
         with os.fdopen(fd, "wb") as f:
             write(f)

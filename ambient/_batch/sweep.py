@@ -112,7 +112,12 @@ def simulate_batch(
     [``UnstableStepError``][ambient.UnstableStepError], [``ArgumentError``][ambient.ArgumentError],
     [``ArgumentTypeError``][ambient.ArgumentTypeError] on bad input (all before anything runs);
     [``SweepMismatchError``][ambient.SweepMismatchError] when ``directory`` holds a different
-    sweep; [``SweepFileError``][ambient.SweepFileError] when its manifest cannot be read.
+    sweep; [``SweepFileError``][ambient.SweepFileError] when its manifest cannot be read;
+    [``OutputPathError``][ambient.OutputPathError] when ``directory`` cannot be created or
+    written at the start; [``SweepWriteError``][ambient.SweepWriteError]
+    ([``SweepVanishedError``][ambient.SweepVanishedError] when it was deleted) at the end of a
+    sweep whose directory stopped taking files while it ran: the sweep finishes in memory,
+    and the error's ``result`` holds its [``BatchResult``][ambient.BatchResult].
     """
     check_callbacks(on_chunk, progress, client)
     opts = SolveOptions.collect(options, solve_options)
@@ -130,7 +135,10 @@ def simulate_batch(
     finally:
         if store is not None:
             store.close()
-    return plan.result(chunks)
+    result = plan.result(chunks)
+    if store is not None and store.failure is not None:
+        raise store.error(result)
+    return result
 
 
 def load_batch(directory: str | os.PathLike) -> BatchResult:

@@ -14,6 +14,7 @@ import numpy as np
 from .._core.controller import explain_failure
 from .._core.layout import StateLayout
 from .._errors import UnknownKeyError
+from .._files import writing
 from .status import Status, classify, run_status
 
 
@@ -194,6 +195,10 @@ class Trajectory:
         ``columns`` names metrics (default: all, in order) or components of the state layout;
         a component expands to one column per entry, named as
         [``columns``][ambient.Component.columns] does (``Omega_1, Omega_2, Omega_3``).
+
+        **Raises:** [``UnknownKeyError``][ambient.UnknownKeyError] for a name that is neither;
+        [``OutputPathError``][ambient.OutputPathError] when ``path`` cannot be written (its
+        directory missing, a directory in its place, read-only).
         """
         columns = list(self.metrics) if columns is None else list(columns)
         names = self.layout.names
@@ -211,14 +216,15 @@ class Trajectory:
             else:
                 header += self.layout.component(c).columns()
                 data.append(self.state(c).reshape(len(self.ts), -1))
-        np.savetxt(
-            path,
-            np.column_stack(data),
-            delimiter=",",
-            header=",".join(header),
-            comments="",
-            fmt="%.17g",
-        )
+        with writing(path, "CSV file"):
+            np.savetxt(
+                path,
+                np.column_stack(data),
+                delimiter=",",
+                header=",".join(header),
+                comments="",
+                fmt="%.17g",
+            )
 
     def plot(self, **kwargs):
         """Plot the metrics against time; see [``ambient.plot.plot_trajectory``][]."""

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from .._errors import UnknownKeyError
+from .._files import make_directory, writing
 from .._simulation.simulate import simulate
 from .._simulation.trajectory import Trajectory
 from ..experiments.paper import (
@@ -54,8 +55,7 @@ def reproduce(which: str, out: str | Path, *, n: int | None = None, seed: int = 
         raise UnknownKeyError(
             f"Unknown experiment {which!r}; choose from {', '.join(EXPERIMENTS)}."
         )
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = make_directory(out)
     if which == "quadrotor":
         return reproduce_quadrotor(out)
     if which == "quadrotor-montecarlo":
@@ -72,9 +72,10 @@ def reproduce(which: str, out: str | Path, *, n: int | None = None, seed: int = 
         runs = run_drift()
         fig = plot_drift_comparison(runs, dt=DRIFT_DT)
         data = np.column_stack([DRIFT_TS, runs[1.0].metrics["drift"], runs[0.0].metrics["drift"]])
-        np.savetxt(
-            csv, data, delimiter=",", header="t,drift_ke1,drift_ke0", comments="", fmt="%.17g"
-        )
+        with writing(csv, "CSV file"):
+            np.savetxt(
+                csv, data, delimiter=",", header="t,drift_ke1,drift_ke0", comments="", fmt="%.17g"
+            )
     else:
         setup = stabilization_setup if which == "stabilization" else tracking_setup
         traj = _run(setup)
@@ -168,7 +169,10 @@ def reproduce_quadrotor(out: Path, *, rotor_limits: bool = True) -> list[Path]:
                 print(note)
             header, data = c.csv_columns()
             csv = out / f"quadrotor_case{case}{suffix}.csv"
-            np.savetxt(csv, data, delimiter=",", header=",".join(header), comments="", fmt="%.17g")
+            with writing(csv, "CSV file"):
+                np.savetxt(
+                    csv, data, delimiter=",", header=",".join(header), comments="", fmt="%.17g"
+                )
             limits = (
                 f", rotors limited to [0, {f_max:.3g}] N (thrust-to-weight 2)"
                 if f_max is not None
@@ -198,7 +202,8 @@ def reproduce_quadrotor(out: Path, *, rotor_limits: bool = True) -> list[Path]:
         "cases": summary,
     }
     path = out / "quadrotor_summary.json"
-    path.write_text(json.dumps(report, indent=2, allow_nan=True))
+    with writing(path, "summary"):
+        path.write_text(json.dumps(report, indent=2, allow_nan=True))
     return paths + [path]
 
 
@@ -220,23 +225,24 @@ def reproduce_quadrotor_monte_carlo(out: Path, *, n: int = 500, seed: int = 0) -
     mc = monte_carlo_comparison(n, seed=seed, progress=None)
     table = markdown_table(mc)
     md = out / "quadrotor_montecarlo.md"
-    md.write_text(table + "\n")
+    with writing(md, "table"):
+        md.write_text(table + "\n")
     print(table)
     by_angle = {f"{s}/{c}": mc.by_angle(s, c).tolist() for s, c in mc.results}
     js = out / "quadrotor_montecarlo.json"
-    js.write_text(
-        json.dumps(
-            {
-                "n": mc.n,
-                "seed": mc.seed,
-                "settings": mc.settings,
-                "rows": [r.to_dict() for r in mc.rows],
-                "by_angle_bins_deg": [0, 30, 60, 90, 120, 150, 180],
-                "by_angle": by_angle,
-            },
-            indent=2,
-        )
+    text = json.dumps(
+        {
+            "n": mc.n,
+            "seed": mc.seed,
+            "settings": mc.settings,
+            "rows": [r.to_dict() for r in mc.rows],
+            "by_angle_bins_deg": [0, 30, 60, 90, 120, 150, 180],
+            "by_angle": by_angle,
+        },
+        indent=2,
     )
+    with writing(js, "summary"):
+        js.write_text(text)
     per_run: dict[str, Any] = {}
     for (scenario, name), res in mc.results.items():
         key = f"{scenario}/{name}"
@@ -247,7 +253,8 @@ def reproduce_quadrotor_monte_carlo(out: Path, *, n: int = 500, seed: int = 0) -
         per_run[f"{key}/final_drift"] = res.final_metrics["drift"]
         per_run[f"{key}/peak_rotor"] = res.peak_input_metrics[PEAK_ROTOR]
     npz = out / "quadrotor_montecarlo.npz"
-    np.savez_compressed(npz, allow_pickle=False, **per_run)
+    with writing(npz, "per-run file"):
+        np.savez_compressed(npz, allow_pickle=False, **per_run)
     fig = plot_quadrotor_monte_carlo(
         mc,
         labels=CONTROLLER_LABELS,
@@ -287,6 +294,7 @@ def reproduce_estimation(out: Path, *, n: int = 1000, seed: int = 0, **kw) -> li
         print(note)
     png, csv, js = out / "estimation.png", out / "estimation.csv", out / "estimation_summary.json"
     write_csv(study, csv)
-    js.write_text(json.dumps(_finite(study.summary), indent=2) + "\n")
+    with writing(js, "summary"):
+        js.write_text(json.dumps(_finite(study.summary), indent=2) + "\n")
     plot.save(plot_estimation(study), png)
     return [png, csv, js]

@@ -30,6 +30,7 @@ from .._estimation.mekf import MEKF
 from .._estimation.observer import AmbientObserver
 from .._estimation.scenarios import DEG, Scenario, benchmark, bias_scenario, large_error_scenario
 from .._estimation.sensors import SensorModel, benchmark_sensors
+from .._files import writing
 from .._validate import positive_int
 from ..manifolds import so3
 
@@ -397,7 +398,8 @@ def write_csv(study: EstimationStudy, path) -> Path:
                 ]
             )
         )
-    path.write_text("\n".join(lines) + "\n")
+    with writing(path, "CSV file"):
+        path.write_text("\n".join(lines) + "\n")
     return path
 
 

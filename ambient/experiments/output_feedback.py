@@ -20,6 +20,7 @@ import numpy as np
 from .._batch.report import binomial_interval
 from .._batch.result import BatchResult
 from .._batch.sweep import simulate_batch
+from .._files import make_directory, writing
 from .._simulation.simulate import simulate
 from .._simulation.solvers import RK4
 from .._simulation.trajectory import Trajectory
@@ -136,9 +137,9 @@ def write_output_feedback(study: OutputFeedbackStudy, out: Path) -> list[Path]:
     attitude error against time per loop, and the converged fraction by initial angle)."""
     import matplotlib.pyplot as plt
 
-    out.mkdir(parents=True, exist_ok=True)
+    out = make_directory(out)
     csv_path, png = out / "output_feedback.csv", out / "output_feedback.png"
-    with open(csv_path, "w", newline="") as f:
+    with writing(csv_path, "CSV file"), open(csv_path, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=CSV_HEADER.split(","))
         w.writeheader()
         for row in study.rows():
@@ -159,8 +160,11 @@ def write_output_feedback(study: OutputFeedbackStudy, out: Path) -> list[Path]:
     )
     ax1.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(png, dpi=120)
-    plt.close(fig)
+    try:
+        with writing(png, "figure"):
+            fig.savefig(png, dpi=120)
+    finally:
+        plt.close(fig)
     return [png, csv_path]
 
 

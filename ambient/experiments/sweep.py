@@ -18,7 +18,9 @@ from typing import Any
 
 import numpy as np
 
-from .._errors import ArgumentError, ArgumentTypeError, FileAccessError, MissingDependencyError
+from .._errors import ArgumentError, ArgumentTypeError, FileAccessError
+from .._files import writing
+from .._validate import require
 from ..rigid_body import control as rb
 from ..rigid_body.model import RigidBody
 from ..rigid_body.reference import paper_reference
@@ -248,12 +250,7 @@ def run_options(o: Mapping[str, Any], progress: bool | None):
 
     opts, ts = _solve_options(o)
     if o["dask"]:
-        try:
-            import dask.distributed  # noqa: F401
-        except ImportError:
-            raise MissingDependencyError(
-                "'dask' needs dask.distributed: pip install 'ambient-control[dask]'."
-            ) from None
+        require("dask.distributed", "dask", by="'dask'")
     system, controller = _build(o)
     sample = functools.partial(sample_initial_state, rate_radius=float(o["rate_radius"]))
     x0s = SampledStates(sample, o["seed"], o["n"])
@@ -273,9 +270,9 @@ def run_options(o: Mapping[str, Any], progress: bool | None):
     )
     report = result.report(confidence=o["confidence"], method=o["ci_method"])
     if out is not None:
-        (out / "report.json").write_text(
-            json.dumps({"options": dict(o), "report": report.to_dict()}, indent=1) + "\n"
-        )
+        text = json.dumps({"options": dict(o), "report": report.to_dict()}, indent=1) + "\n"
+        with writing(out / "report.json", "report") as path:
+            path.write_text(text)
         if o["plot"]:
             from .. import plot
 
