@@ -15,7 +15,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 from tqdm.auto import tqdm
 
-from .._errors import ArgumentTypeError, MissingDependencyError
+from .._errors import ArgumentTypeError
+from .._validate import require
 from .chunk import solve_chunk
 
 if TYPE_CHECKING:
@@ -108,12 +109,8 @@ def check_client(client) -> None:
 
 
 def run_dask(client, specs, todo, padded, finish):
-    try:
-        from dask.distributed import Client, as_completed
-    except ImportError as e:  # pragma: no cover - depends on the environment
-        raise MissingDependencyError(
-            "client=... needs dask.distributed: pip install 'ambient-control[dask]'."
-        ) from e
+    distributed = require("dask.distributed", "dask", by="client=...")
+    Client, as_completed = distributed.Client, distributed.as_completed
     own = isinstance(client, str)
     if own:
         client = Client(client)

@@ -18,11 +18,20 @@ import jax.numpy as jnp
 import numpy as np
 import scipy.linalg
 
+from .._validate import check_finite
+
 
 def _care_numpy(A, B, Q, R):
-    P = scipy.linalg.solve_continuous_are(
-        np.asarray(A), np.asarray(B), np.asarray(Q), np.asarray(R)
-    )
+    arrays = [np.asarray(a) for a in (A, B, Q, R)]
+    # NaN in, or no stabilizing solution: P is NaN, so the gain, a cost of it and its
+    # gradient are NaN, which the cost and ambient.tune report (SciPy's raw ValueError or
+    # LinAlgError would surface from inside the callback instead).
+    if not all(np.all(np.isfinite(a)) for a in arrays):
+        return np.full(arrays[0].shape, np.nan)
+    try:
+        P = scipy.linalg.solve_continuous_are(*arrays)
+    except (np.linalg.LinAlgError, ValueError):
+        return np.full(arrays[0].shape, np.nan)
     return np.asarray(0.5 * (P + P.T), dtype=np.float64)
 
 
@@ -35,7 +44,9 @@ def riccati(A, B, Q, R) -> jax.Array:
     Check them first ([``ambient.lqr``][] does): inside a trace SciPy's failure surfaces as a
     callback error.
 
-    **Returns:** ``P``, shape ``(n, n)``, differentiable in all four arguments.
+    **Returns:** ``P``, shape ``(n, n)``, differentiable in all four arguments; all ``nan``
+    (and so are its derivatives) when an argument is not finite or SciPy finds no stabilizing
+    solution.
     """
     out = jax.ShapeDtypeStruct(A.shape, jnp.float64)
     return jax.pure_callback(_care_numpy, out, A, B, Q, R, vmap_method="sequential")
@@ -60,6 +71,17 @@ def _riccati_jvp(primals, tangents):
 def lqr_gain(A, B, Q, R) -> jax.Array:
     """``K = R^-1 B^T P`` with ``P`` from [``riccati``][ambient.riccati]: the LQR gain, shape
     ``(m, n)``, differentiable in ``A``, ``B``, ``Q`` and ``R`` (the same ``K`` as
-    [``ambient.lqr``][])."""
+    [``ambient.lqr``][]).
+
+    Inside a trace (``jit``, ``grad``), a non-finite argument or weights with no stabilizing
+    solution give a gain of ``nan`` (so a cost of it is ``nan``, which
+    [``MonteCarloCost``][ambient.MonteCarloCost] and [``ambient.tune``][] report), and ``nan``
+    cotangents give ``nan`` derivatives.
+
+    **Raises:** [``NonFiniteError``][ambient.NonFiniteError] naming the argument when a
+    concrete argument holds NaN or infinity.
+    """
+    for name, a in (("A", A), ("B", B), ("Q", Q), ("R", R)):
+        check_finite(name, a)  # when concrete
     A, B, Q, R = (jnp.asarray(a, dtype=jnp.float64) for a in (A, B, Q, R))
     return jnp.linalg.solve(R, B.T @ riccati(A, B, Q, R))

@@ -136,6 +136,10 @@ def integrate(system, controller, x0, ts, integrator: Integrator, scalarized: bo
         )
         return _solution(controller, ts, stack(ys), n, jnp.asarray(SUCCESS), n_steps)
     adjoint = integrator.adjoint
+    stepsize = integrator.stepsize_controller
+    watched = isinstance(stepsize, diffrax.AbstractAdaptiveStepSizeController)
+    if isinstance(stepsize, diffrax.AbstractAdaptiveStepSizeController):
+        stepsize = NonFiniteWatch(stepsize)
     sol = diffrax.diffeqsolve(
         term,
         solver,
@@ -143,15 +147,17 @@ def integrate(system, controller, x0, ts, integrator: Integrator, scalarized: bo
         t1=ts[-1],
         dt0=integrator.dt0,
         y0=y_init,
-        saveat=diffrax.SaveAt(ts=save_ts),
-        stepsize_controller=integrator.stepsize_controller,
+        saveat=diffrax.SaveAt(ts=save_ts, controller_state=watched),
+        stepsize_controller=stepsize,
         max_steps=integrator.max_steps,
         args=controller if isinstance(solver, SampledSolver) else None,
         throw=False,
         adjoint=diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint,
     )
     ys = stack(sol.ys)
-    code = _blame_the_field(field, solver_code(sol.result), ts, y0, ys)
+    code = solver_code(sol.result)
+    if watched:
+        code = _blame_non_finite_steps(code, ts, ys, sol.controller_state[1])
     return _solution(controller, ts, ys, n, code, sol.stats["num_steps"])
 
 
@@ -161,25 +167,55 @@ def _solution(controller, ts, ys, n, code, n_steps) -> Solution:
     return Solution(xs, zs, us, code, jnp.asarray(n_steps))
 
 
-#: Times at which the field is probed after the last finite save of a run that hit max_steps.
-_PROBES = 9
+class NonFiniteWatch(diffrax.AbstractAdaptiveStepSizeController):
+    """``inner``, an adaptive step-size controller, unchanged in every step it takes, that
+    also keeps in its state the start time of the last trial step whose candidate state was
+    not finite (``-inf`` while there was none).
+
+    Why: an adaptive solver rejects a step into a region where the field is NaN or infinite
+    and retries with a fifth of the step, again and again; the step size collapses until the
+    run hits ``max_steps``, and the non-finite states are never saved. This record tells such
+    a run apart from one that ran out of steps on a stiff, finite problem."""
+
+    inner: diffrax.AbstractAdaptiveStepSizeController
+    # diffrax reads these of an adaptive controller (an implicit solver's root finder): the
+    # inner controller's, unchanged.
+    rtol: Any
+    atol: Any
+    norm: Callable = eqx.field(static=True)
+
+    def __init__(self, inner: diffrax.AbstractAdaptiveStepSizeController):
+        self.inner = inner
+        self.rtol, self.atol, self.norm = inner.rtol, inner.atol, inner.norm
+
+    def wrap(self, direction):
+        return NonFiniteWatch(self.inner.wrap(direction))
+
+    def init(self, terms, t0, t1, y0, dt0, args, func, error_order):
+        t, state = self.inner.init(terms, t0, t1, y0, dt0, args, func, error_order)
+        return t, (state, jnp.full((), -jnp.inf, dtype=jnp.result_type(t0, float)))
+
+    def adapt_step_size(self, t0, t1, y0, y1_candidate, args, y_error, error_order, state):
+        inner_state, t_bad = state
+        keep, t_next0, t_next1, jump, inner_state, result = self.inner.adapt_step_size(
+            t0, t1, y0, y1_candidate, args, y_error, error_order, inner_state
+        )
+        leaves = jax.tree_util.tree_leaves(y1_candidate)
+        bad = ~jnp.all(jnp.stack([jnp.all(jnp.isfinite(leaf)) for leaf in leaves]))
+        t_bad = jnp.where(bad, jax.lax.stop_gradient(t0), t_bad).astype(t_bad.dtype)
+        return keep, t_next0, t_next1, jump, (inner_state, t_bad), result
 
 
-def _blame_the_field(field, code, ts, y0, ys):
-    """``NON_FINITE`` for a run that hit ``max_steps`` because the field (the controller's
-    output, mostly) is NaN or infinite where it stalled: an adaptive solver rejects every
-    step into such a region until its step limit. The field is probed at the last finite
-    saved state (``y0`` if none), at times up to the next save time; any other code is
+def _blame_non_finite_steps(code, ts, ys, t_bad):
+    """``NON_FINITE`` for a run that hit ``max_steps`` after a trial step from the last
+    finite save time on (``t_bad``, from ``NonFiniteWatch``) gave a non-finite state: the
+    solver stalled there rejecting steps into a region where the field is not finite (the
+    controller's output, mostly), even when no saved state shows it. Any other code is
     returned as it is."""
     finite = jnp.all(jnp.isfinite(ys), axis=1)
-    k = jnp.where(finite[0], jnp.argmin(jnp.append(finite, False)) - 1, -1)
-    y_k = jnp.where(k >= 0, ys[jnp.maximum(k, 0)], y0)
+    k = jnp.argmin(jnp.append(finite, False)) - 1  # the last finite save (ys[0] = y0 is)
     t_k = ts[jnp.maximum(k, 0)]
-    t_next = ts[jnp.clip(k + 1, 0, ts.shape[0] - 1)]
-    probe = jax.vmap(lambda t: jnp.all(jnp.isfinite(field(t, y_k))))(
-        jnp.linspace(t_k, t_next, _PROBES)
-    )
-    return jnp.where((code == MAX_STEPS) & ~jnp.all(probe), NON_FINITE, code)
+    return jnp.where((code == MAX_STEPS) & (t_bad >= t_k), NON_FINITE, code)
 
 
 def _same(ys):

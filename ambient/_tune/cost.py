@@ -143,9 +143,10 @@ class MonteCarloCost(eqx.Module):
     x0s: jax.Array  # (n_chunks, chunk, n), padded with copies of the last row
     weights: jax.Array  # (n_chunks, chunk): 1/N for real rows, 0 for padding
     ts: jax.Array
-    dt0: jax.Array
-    solver: diffrax.AbstractSolver
-    drift_bound: jax.Array
+    dt0: jax.Array  # options.dt, traced: costs differing only in dt share a compilation
+    drift_bound: jax.Array  # options.drift_bound, traced likewise
+    # The exact step count of ts at dt (not options.max_steps): the adjoint keeps
+    # log(max_steps) checkpoints, so the backward pass grows with it.
     max_steps: int = eqx.field(static=True)
     control_weight: float = eqx.field(static=True)
     checkpoints: int | None = eqx.field(static=True)
@@ -186,18 +187,21 @@ class MonteCarloCost(eqx.Module):
         self.weights = jnp.asarray(w.reshape(n_chunks, size))
         self.ts = ts
         self.dt0 = jnp.asarray(opts.dt, dtype=jnp.float64)
-        self.solver = opts.solver
         self.drift_bound = opts.drift_bound
         self.options = opts
         span = float(ts[-1] - ts[0])
-        # Exactly the steps taken (plus slack for rounding): the adjoint keeps
-        # log(max_steps) checkpoints, and the cost of the backward pass grows with max_steps.
+        # Exactly the steps taken, plus slack for rounding.
         self.max_steps = int(np.ceil(span / float(opts.dt) * (1 + 1e-9))) + len(ts) + 1
         self.control_weight = positive_number("control_weight", control_weight, allow_zero=True)
         if checkpoints is not None:
             checkpoints = min(positive_int("checkpoints", checkpoints), self.max_steps)
         self.checkpoints = checkpoints
         self.running_cost = running_cost
+
+    @property
+    def solver(self) -> diffrax.AbstractSolver:
+        """The solver of ``options``."""
+        return self.options.solver
 
     @property
     def n_trajectories(self) -> int:

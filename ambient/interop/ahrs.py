@@ -37,26 +37,21 @@ from typing import Any
 
 import numpy as np
 
-from .._errors import MissingDependencyError, ShapeError
+from .._errors import ShapeError
 from .._estimation.sensors import (
     SensorData,
     SensorModel,
     check_initial_estimate,
     check_sensor_data,
 )
+from .._validate import require
 
 #: ``Rz(+90 deg)``: ambient's benchmark world (north ``+x``) to ``ahrs.Mahony``'s (north ``+y``).
 W_MAHONY = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
 
 
 def _ahrs() -> Any:
-    try:
-        import ahrs
-    except ImportError as e:  # pragma: no cover - depends on the environment
-        raise MissingDependencyError(
-            'ambient.interop.ahrs needs the ahrs package: pip install "ambient-control[ahrs]".'
-        ) from e
-    return ahrs
+    return require("ahrs", "ahrs", by="ambient.interop.ahrs", name="the ahrs package")
 
 
 def _quat(R) -> np.ndarray:

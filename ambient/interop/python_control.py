@@ -11,17 +11,13 @@ from typing import Any
 import numpy as np
 
 from .._design.linear_system import LinearSystem
-from .._errors import ArgumentError, MissingDependencyError
+from .._errors import ArgumentError
+from .._validate import require
 
 
 def _control() -> Any:
-    try:
-        import control
-    except ImportError as e:  # pragma: no cover - depends on the environment
-        raise MissingDependencyError(
-            'ambient.interop.python_control needs python-control: pip install "ambient-control[control]".'
-        ) from e
-    return control
+    return require("control", "control", by="ambient.interop.python_control",
+                   name="python-control")  # fmt: skip
 
 
 def to_statespace(linear_system: LinearSystem, C=None, D=None):
