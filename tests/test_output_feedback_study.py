@@ -41,3 +41,33 @@ def test_csv_has_one_row_per_loop(study, tmp_path):
     for r in rows:
         assert int(r["n"]) == 3
         assert float(r["ci_low"]) <= float(r["converged_fraction"]) <= float(r["ci_high"])
+
+
+def test_joint_tuning_study_tunes_on_training_runs_and_compares_on_held_out_ones():
+    import ambient
+    from ambient import estimation as est
+    from ambient.experiments import joint_tuning_study, stabilization_setup
+    from ambient.experiments.output_feedback import HELD_OUT, OF_DT, OF_TS
+    from ambient.rigid_body import sample_states
+
+    s = joint_tuning_study(2, 3, seed=0, steps=2)
+    losses = s.tuning.losses
+    assert losses.shape == (3,) and np.all(np.isfinite(losses))
+    assert losses[s.tuning.best_step] < losses[0]
+    # The held-out rows are other attitudes than the training ones, and each row re-runs alone
+    # (simulate, one trajectory, the held-out noise key) to the batch's result.
+    held = sample_states(HELD_OUT, 3)
+    np.testing.assert_array_equal(s.untuned.x0, held)
+    assert not np.allclose(held[:2], sample_states(0, 2))
+    system, pd, _, _ = stabilization_setup()
+    sensors = est.benchmark_sensors()
+    loop = est.OutputFeedback(
+        system, pd, est.AmbientObserver.from_design(sensors), sensors, key=HELD_OUT
+    )
+    row = 1
+    one = ambient.simulate(system, loop, held[row], OF_TS, solver=ambient.RK4(), dt=OF_DT)
+    final = float(one.metrics["err_R"][-1])
+    assert s.untuned.final_metrics["err_R"][row] == pytest.approx(final, rel=1e-9, abs=1e-12)
+    rows = s.rows()
+    assert [r["gains"] for r in rows] == ["untuned", "tuned"] and rows[0]["n"] == 3
+    assert s.cost_tuned != s.cost_untuned

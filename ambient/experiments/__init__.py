@@ -34,7 +34,9 @@ from .montecarlo import recovered_by_angle as recovered_by_angle
 from .montecarlo import sample_initial_states as sample_initial_states
 from .montecarlo import sample_mismatched_plants as sample_mismatched_plants
 from .output_feedback import JointGains as JointGains
+from .output_feedback import JointTuningStudy as JointTuningStudy
 from .output_feedback import OutputFeedbackStudy as OutputFeedbackStudy
+from .output_feedback import joint_tuning_study as joint_tuning_study
 from .output_feedback import output_feedback_setup as output_feedback_setup
 from .output_feedback import run_output_feedback as run_output_feedback
 from .output_feedback import write_output_feedback as write_output_feedback

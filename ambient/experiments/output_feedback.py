@@ -24,9 +24,11 @@ from .._files import make_directory, writing
 from .._simulation.simulate import simulate
 from .._simulation.solvers import RK4
 from .._simulation.trajectory import Trajectory
-from .._tune.tune import Parametrization
+from .._tune.cost import MonteCarloCost
+from .._tune.tune import Parametrization, TuneResult, tune
 from ..estimation import AmbientEKF, AmbientObserver, OutputFeedback, benchmark_sensors
 from ..rigid_body.sampling import sample_states
+from ..rigid_body.tuning import PDGains
 from .montecarlo import ANGLE_BINS, recovered_by_angle
 from .paper import stabilization_setup
 
@@ -191,3 +193,95 @@ class JointGains(Parametrization):
 
     def check(self, system, controller):
         self.inner.check(system, controller.controller)
+
+
+#: The joint-tuning study's settings: training horizon and save grid, Adam steps and rate.
+TUNE_TS = np.linspace(0.0, 2.0, 21)
+TUNE_STEPS = 15
+TUNE_LEARNING_RATE = 0.1
+#: Held-out initial states and noise come from ``seed + HELD_OUT`` (training: ``seed``).
+HELD_OUT = 1000
+
+
+@dataclasses.dataclass(frozen=True)
+class JointTuningStudy:
+    """The observer loop's PD gains and observer gain tuned together (issue 19.4), and both
+    pairs on held-out runs: ``tuning`` is the [``TuneResult``][ambient.TuneResult];
+    ``untuned``, ``tuned`` the held-out batches (``n`` Haar-random attitudes at rest, another
+    noise key, 10 s); ``cost_untuned``, ``cost_tuned`` the training cost of both pairs on the
+    held-out states (first ``n_train`` of them, training horizon)."""
+
+    tuning: TuneResult
+    untuned: BatchResult
+    tuned: BatchResult
+    cost_untuned: float
+    cost_tuned: float
+    n_train: int
+    seed: int
+
+    def rows(self) -> list[dict]:
+        """One row per pair: converged fraction (95% Wilson interval), median and 95th
+        percentile of the final attitude error (degrees), held-out training cost."""
+        out = []
+        for name, b, c in (("untuned", self.untuned, self.cost_untuned),
+                           ("tuned", self.tuned, self.cost_tuned)):  # fmt: skip
+            k, n = int(np.sum(b.converged)), len(b)
+            final = angle_deg(b.final_metrics["err_R"])
+            out.append(
+                {
+                    "gains": name,
+                    "n": n,
+                    "converged_fraction": k / n,
+                    "ci": binomial_interval(k, n),
+                    "median_final_error_deg": float(np.nanmedian(final)),
+                    "p95_final_error_deg": float(np.nanpercentile(final, 95)),
+                    "held_out_cost": c,
+                }
+            )
+        return out
+
+
+def joint_tuning_study(
+    n_train: int = 8, n_held_out: int = 1000, *, seed: int = 0, steps: int = TUNE_STEPS
+) -> JointTuningStudy:
+    """Tune ``JointGains(PDGains(), L0)`` on the observer loop (Adam, ``steps`` steps, learning
+    rate ``TUNE_LEARNING_RATE``) over ``n_train`` Haar-random attitudes at rest and the
+    training horizon ``TUNE_TS``, with the noise key ``seed``; then run the untuned and the
+    tuned pair from ``n_held_out`` other attitudes with another noise key (``seed +
+    HELD_OUT``) over 10 s, as the output-feedback study does."""
+    system, pd, _, _ = stabilization_setup()
+    sensors = benchmark_sensors()
+    observer = AmbientObserver.from_design(sensors)
+    train_loop = OutputFeedback(system, pd, observer, sensors, key=seed)
+    params = JointGains(PDGains(), observer.gain)
+    cost = MonteCarloCost(sample_states(seed, n_train), TUNE_TS, dt=OF_DT)
+    result = tune(params, system, train_loop, cost, steps=steps,
+                  learning_rate=TUNE_LEARNING_RATE)  # fmt: skip
+    held = seed + HELD_OUT
+    untuned = OutputFeedback(system, pd, observer, sensors, key=held)
+    _, tuned = params.apply(result.theta, system, untuned)
+    x0s = sample_states(held, n_held_out)
+    held_cost = MonteCarloCost(x0s[:n_train], TUNE_TS, dt=OF_DT)
+    batches = [
+        simulate_batch(
+            system,
+            loop,
+            x0s,
+            OF_TS,
+            solver=RK4(),
+            dt=OF_DT,
+            threshold=THRESHOLD,
+            converge_on=["err_R"],
+            progress=False,
+        )  # fmt: skip
+        for loop in (untuned, tuned)
+    ]
+    return JointTuningStudy(
+        tuning=result,
+        untuned=batches[0],
+        tuned=batches[1],
+        cost_untuned=float(held_cost(system, untuned)),
+        cost_tuned=float(held_cost(system, tuned)),
+        n_train=n_train,
+        seed=seed,
+    )
