@@ -16,6 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 import scipy.linalg
+import scipy.optimize
 
 import ambient
 from ambient import rigid_body as rb
@@ -32,6 +33,10 @@ class SlowIsNaN(ambient.AbstractStaticController):
 
     inner: ambient.AbstractStaticController
 
+    @staticmethod
+    def crossing(x) -> float:  # where the law turns NaN: changes sign there
+        return float(np.linalg.norm(x[9:12]) - 0.5)
+
     def control(self, t, x):
         return jnp.where(jnp.linalg.norm(x[9:12]) < 0.5, jnp.nan, self.inner.control(t, x))
 
@@ -46,6 +51,28 @@ class TurnedIsInf(SlowIsNaN):
     def control(self, t, x):
         turned = x[4] < np.cos(0.2)  # R[1, 1]
         return jnp.where(turned, jnp.inf, self.inner.control(t, x))
+
+    @staticmethod
+    def crossing(x) -> float:
+        return float(x[4] - np.cos(0.2))
+
+
+def _crossing_time(law) -> float:
+    """When the fault-free loop first reaches the law's fault: a root of ``law.crossing``
+    along a dense, tightly toleranced diffrax solve of the plain PD loop."""
+    sol = diffrax.diffeqsolve(
+        diffrax.ODETerm(lambda t, x, args: BODY.vector_field(x, PD(t, x, jnp.zeros(0)))),
+        diffrax.Tsit5(),
+        t0=0.0,
+        t1=TS[1],
+        dt0=None,
+        y0=jnp.asarray(X0),
+        saveat=diffrax.SaveAt(dense=True),
+        stepsize_controller=diffrax.PIDController(rtol=1e-10, atol=1e-12),
+        max_steps=10_000,
+    )
+    g = lambda t: law.crossing(np.asarray(sol.evaluate(t)))  # noqa: E731
+    return scipy.optimize.brentq(g, 1e-6, float(TS[1]), xtol=1e-14)
 
 
 def _raw_adaptive(controller, x0, max_steps):
@@ -85,6 +112,9 @@ def test_an_adaptive_run_stalling_on_unsaved_nan_is_non_finite(law):
     traj = ambient.simulate(BODY, law, X0, TS, options=ADAPTIVE, throw=False)
     assert traj.status == ambient.Status.NON_FINITE
     assert traj.t_failure == TS[k + 1]  # the first save time not reached
+    # Where it stalled: where the true trajectory reaches the fault (1e-11 and 1e-9 here).
+    assert abs(traj.t_stalled - _crossing_time(law)) < 1e-6
+    assert f"the solver stalled at t = {traj.t_stalled:.6g}" in traj.message
     np.testing.assert_array_equal(traj.xs[: k + 1], np.asarray(raw.ys[: k + 1]))
     with pytest.raises(ambient.SimulationError, match=f"non-finite from t = {TS[k + 1]:g}"):
         ambient.simulate(BODY, law, X0, TS, options=ADAPTIVE)
@@ -106,7 +136,7 @@ def test_a_finite_run_out_of_steps_is_still_max_steps(max_steps):
     assert raw.result == diffrax.RESULTS.max_steps_reached
     opts = ambient.SolveOptions(max_steps=max_steps)
     traj = ambient.simulate(BODY, PD, X0, TS, options=opts, throw=False)
-    assert traj.status == ambient.Status.MAX_STEPS
+    assert traj.status == ambient.Status.MAX_STEPS and np.isnan(traj.t_stalled)
 
 
 # -- the LQR gain's derivative ----------------------------------------------------------------

@@ -119,7 +119,8 @@ def _equal(a: Any, b: Any) -> bool:
 def _summarize(spec: BatchSpec, system, controller, x0):
     """Run one trajectory and reduce it; written for one ``x0`` of shape ``(n,)``."""
     ts = spec.ts
-    xs, _, us, code, _ = solve(system, controller, x0, ts, spec.integrator, scalarized=spec.fast)
+    sol = solve(system, controller, x0, ts, spec.integrator, scalarized=spec.fast)
+    xs, us, code = sol.xs, sol.us, sol.code
     x_refs, _ = jax.vmap(controller.reference)(ts)
     metrics = jax.vmap(system.metrics)(xs, x_refs)
     err = jnp.max(jnp.stack([metrics[k] for k in spec.converge_on]), axis=0)  # (T,)

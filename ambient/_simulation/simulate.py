@@ -128,7 +128,7 @@ def simulate(
     sol = solve(system, controller, x0, ts, opts.integrator())
     traj = Trajectory.from_arrays(
         system, controller, ts, sol.xs, sol.zs, sol.us, int(sol.code), n_steps=int(sol.n_steps),
-        options=opts, x0=x0,
+        options=opts, x0=x0, t_stalled=float(sol.t_stalled),
     )  # fmt: skip
     if throw and traj.status != "success":
         raise SimulationError(traj.message)

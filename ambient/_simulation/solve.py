@@ -44,13 +44,16 @@ class Integrator(eqx.Module):
 class Solution(NamedTuple):
     """What ``solve`` returns for one trajectory: states ``xs`` ``(T, n)``, controller states
     ``zs`` ``(T, p)``, inputs ``us`` ``(T, m)``, the solver's verdict ``code``
-    (``status.solver_code``) and the number of steps taken."""
+    (``status.solver_code``), the number of steps taken, and ``t_stalled``: for an adaptive
+    run that ended ``NON_FINITE`` on trial steps it rejected (``NonFiniteWatch``), the start
+    of the last such step, where it stalled (``nan`` otherwise)."""
 
     xs: jax.Array
     zs: jax.Array
     us: jax.Array
     code: jax.Array
     n_steps: jax.Array
+    t_stalled: jax.Array
 
     @property
     def ok(self) -> jax.Array:
@@ -134,7 +137,8 @@ def integrate(system, controller, x0, ts, integrator: Integrator, scalarized: bo
         ys, n_steps = _fixed_step.integrate(
             term, integrator.solver, ts, integrator.dt0, y_init, integrator.steps_per_save
         )
-        return _solution(controller, ts, stack(ys), n, jnp.asarray(SUCCESS), n_steps)
+        nan = jnp.asarray(jnp.nan, dtype=ts.dtype)
+        return _solution(controller, ts, stack(ys), n, jnp.asarray(SUCCESS), n_steps, nan)
     adjoint = integrator.adjoint
     stepsize = integrator.stepsize_controller
     watched = isinstance(stepsize, diffrax.AbstractAdaptiveStepSizeController)
@@ -156,15 +160,19 @@ def integrate(system, controller, x0, ts, integrator: Integrator, scalarized: bo
     )
     ys = stack(sol.ys)
     code = solver_code(sol.result)
+    t_stalled = jnp.asarray(jnp.nan, dtype=ts.dtype)
     if watched:
-        code = _blame_non_finite_steps(code, ts, ys, sol.controller_state[1])
-    return _solution(controller, ts, ys, n, code, sol.stats["num_steps"])
+        t_bad = sol.controller_state[1]
+        blamed = _blame_non_finite_steps(code, ts, ys, t_bad)
+        t_stalled = jnp.where(blamed != code, t_bad, t_stalled)
+        code = blamed
+    return _solution(controller, ts, ys, n, code, sol.stats["num_steps"], t_stalled)
 
 
-def _solution(controller, ts, ys, n, code, n_steps) -> Solution:
+def _solution(controller, ts, ys, n, code, n_steps, t_stalled) -> Solution:
     xs, zs = ys[:, :n], ys[:, n:]  # ys: (T, n + p)
     us = jax.vmap(controller)(ts, xs, zs)
-    return Solution(xs, zs, us, code, jnp.asarray(n_steps))
+    return Solution(xs, zs, us, code, jnp.asarray(n_steps), t_stalled)
 
 
 class NonFiniteWatch(diffrax.AbstractAdaptiveStepSizeController):

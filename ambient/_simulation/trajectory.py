@@ -65,6 +65,9 @@ class Trajectory:
       save time, shape ``(T,)``; ``max_drift``: its largest finite value.
     - ``n_steps``, ``max_steps``: the solver steps taken and allowed; ``drift_tol``: the
       drift bound the run was judged by (``None``: none).
+    - ``t_stalled``: for a ``"non_finite"`` adaptive run that stalled between saves, rejecting
+      every step into NaN or infinite states that no save shows, the time it stalled at
+      (``t_failure`` is the first save time it did not reach); ``nan`` otherwise.
     """
 
     ts: np.ndarray
@@ -82,6 +85,7 @@ class Trajectory:
     max_steps: int | None = None
     drift_tol: float | None = None
     explanation: str = ""
+    t_stalled: float = float("nan")
 
     @classmethod
     def from_arrays(
@@ -97,11 +101,13 @@ class Trajectory:
         n_steps: int | None = None,
         options=None,
         x0=None,
+        t_stalled: float = float("nan"),
     ) -> Trajectory:
         """Wrap a solve's arrays. ``code`` is the solver's verdict
         (``ambient._simulation.status.solver_code``); ``options`` the
         [``SolveOptions``][ambient.SolveOptions] of the run; ``x0`` the initial state, where a
-        run that failed before any finite save asks its controller why."""
+        run that failed before any finite save asks its controller why; ``t_stalled`` the
+        solve's (``nan``: none)."""
         drift_tol = None if options is None else options.drift_tol
         bound = jnp.asarray(np.inf if drift_tol is None else drift_tol, dtype=jnp.float64)
         x_refs, batched, drift, status, t_failure, max_drift = _references_and_metrics(
@@ -129,6 +135,7 @@ class Trajectory:
             max_steps=None if options is None else options.max_steps,
             drift_tol=drift_tol,
             explanation=_explain(controller, run_status(status), ts, xs, np.asarray(zs), us, x0),
+            t_stalled=float(t_stalled),
         )
 
     @property
@@ -149,9 +156,15 @@ class Trajectory:
             )
         if self.status == "non_finite":
             why = f" {self.explanation}" if self.explanation else ""
+            stalled = (
+                f"; the solver stalled at t = {self.t_stalled:.6g}, rejecting every step into "
+                "NaN or infinite states"
+                if np.isfinite(self.t_stalled)
+                else ""
+            )
             return (
-                f"{head}: the state is non-finite from t = {self.t_failure:g}{last} (a "
-                "controller whose output is NaN or infinite there, at a singular point of "
+                f"{head}: the state is non-finite from t = {self.t_failure:g}{last}{stalled} "
+                "(a controller whose output is NaN or infinite there, at a singular point of "
                 f"its law, does this too).{why}"
             )
         if self.status == "left_manifold":
