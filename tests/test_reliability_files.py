@@ -118,6 +118,22 @@ def test_a_sweep_whose_directory_fails_mid_run_loses_nothing(
         assert isinstance(e.value, FileNotFoundError)
 
 
+def test_a_sweep_on_dask_whose_directory_vanishes_loses_nothing(tmp_path, reference):
+    # The driver writes each chunk as its task completes, so the fault is met there too.
+    distributed = pytest.importorskip("dask.distributed")
+    d = tmp_path / "sweep"
+    with (
+        distributed.LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None
+        ) as cluster,
+        distributed.Client(cluster) as client,
+        pytest.raises(ambient.SweepVanishedError, match=f"sweep directory {d} vanished") as e,
+        pytest.warns(ambient.AmbientWarning, match="goes on in memory"),
+    ):
+        _run(d, client=client, on_chunk=lambda i, n: shutil.rmtree(d) if d.exists() else None)
+    _same(e.value.result, reference)
+
+
 def test_a_sweep_directory_that_cannot_be_made_is_named_before_the_run(tmp_path):
     calls = []
     blocker = tmp_path / "file"

@@ -41,8 +41,7 @@ def riccati(A, B, Q, R) -> jax.Array:
 
     **Arguments:** ``A`` ``(n, n)``, ``B`` ``(n, m)``, ``Q`` ``(n, n)`` symmetric positive
     semi-definite, ``R`` ``(m, m)`` symmetric positive definite; ``(A, B)`` stabilizable.
-    Check them first ([``ambient.lqr``][] does): inside a trace SciPy's failure surfaces as a
-    callback error.
+    [``ambient.lqr``][] checks them and names what is wrong; here a failure is only ``nan``.
 
     **Returns:** ``P``, shape ``(n, n)``, differentiable in all four arguments; all ``nan``
     (and so are its derivatives) when an argument is not finite or SciPy finds no stabilizing

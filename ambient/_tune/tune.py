@@ -403,8 +403,8 @@ def loss_grad_and_status(parametrization, system, controller, cost, theta):
     )
     loss, grads, status = cost.value_grad_and_status(*modules)
     if not (np.isfinite(float(loss)) and np.isfinite(_norm(grads))):
-        # A failed closed loop: NaN for theta too, without pulling NaN back through the
-        # parametrization (the LQR gain's derivative solves a Riccati equation in SciPy).
+        # A failed closed loop: NaN for theta too, without the pullback (a Riccati solve in
+        # SciPy for LQRWeights) that would only give NaN.
         return loss, jax.tree_util.tree_map(lambda a: jnp.full_like(a, jnp.nan), theta), status
     (g_theta,) = pullback(grads)
     return loss, g_theta, status
