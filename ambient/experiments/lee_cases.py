@@ -125,7 +125,9 @@ class CaseRun:
     """One controller on one case: the trajectory and the columns of the case's CSV.
 
     ``err_x = |x - x_d|``; ``err_R = |e_R|`` against the controller's attitude (``R_c`` for
-    Lee, the flat reference's ``R_d`` for the ambient designs); ``thrust`` is the total thrust
+    Lee, the flat reference's ``R_d`` for the ambient designs); ``angle_R_deg``, the same
+    quantity for both, the geodesic angle from ``R_d`` to ``R`` in degrees (``e_R`` behaves
+    like ``sin(theta)``: it reads small near 180 degrees); ``thrust`` is the total thrust
     applied; ``rotors``, shape ``(T, 4)``, the rotor thrusts applied (clipped with limits) and
     ``rotors_commanded`` before clipping.
     """
@@ -137,6 +139,7 @@ class CaseRun:
     thrust: np.ndarray
     rotors: np.ndarray
     rotors_commanded: np.ndarray
+    angle_R_deg: np.ndarray
 
 
 @dataclasses.dataclass(frozen=True)
@@ -178,7 +181,15 @@ def _lee_attitude_errors(controller, ts, xs):
     return jax.vmap(lambda t, x: jnp.linalg.norm(controller.attitude_error(t, x)))(ts, xs)
 
 
-def _run(label, setup, lee: bool) -> CaseRun:
+def geodesic_angle_deg(R_d, R) -> np.ndarray:
+    """The angle of ``R_d^T R`` in degrees, from ``||R - R_d||_F = 2 sqrt(2) sin(theta / 2)``
+    (accurate near 0 and 180 degrees, unlike ``arccos`` of the trace); shapes ``(T, 3, 3)``
+    each, returns ``(T,)``."""
+    d = np.linalg.norm(np.asarray(R) - np.asarray(R_d), axis=(-2, -1))
+    return np.degrees(2 * np.arcsin(np.clip(d / (2 * np.sqrt(2)), 0.0, 1.0)))
+
+
+def _run(label, setup, lee: bool, R_d) -> CaseRun:
     system, controller, x0, ts = setup
     traj = simulate(system, controller, x0, ts, rtol=RTOL, atol=ATOL, throw=False)
     # err_x and (for the ambient designs) err_R are metrics against the controller's
@@ -190,7 +201,8 @@ def _run(label, setup, lee: bool) -> CaseRun:
     else:
         err_R = traj.metrics["err_R"]
     thrust, rotors, commanded = (np.asarray(c) for c in _inputs(system, jnp.asarray(traj.us)))
-    return CaseRun(label, traj, traj.metrics["err_x"], err_R, thrust, rotors, commanded)
+    angle = geodesic_angle_deg(R_d, traj.state("R"))
+    return CaseRun(label, traj, traj.metrics["err_x"], err_R, thrust, rotors, commanded, angle)
 
 
 def run_case(
@@ -204,11 +216,12 @@ def run_case(
     [``ambient_controller``][ambient.experiments.ambient_controller]). A run that fails is returned
     with its trajectory's ``status`` set, not raised.
     """
-    lee = _run("Lee", lee_setup(case, f_max=f_max, k_e=k_e), True)
-    label = "ambient TV-LQR" if case == 1 else "ambient LQR at hover"
-    setup = ambient_setup(case, f_max=f_max, k_e=k_e, controller=ambient)
-    amb = _run(label, setup, False)
     ref = case_reference(case, Quadrotor(k_e=k_e))
     x_d = np.asarray(jax.vmap(ref.position)(jnp.asarray(LEE_TS)))
+    R_d = np.asarray(jax.vmap(ref.attitude)(jnp.asarray(LEE_TS)))
+    lee = _run("Lee", lee_setup(case, f_max=f_max, k_e=k_e), True, R_d)
+    label = "ambient TV-LQR" if case == 1 else "ambient LQR at hover"
+    setup = ambient_setup(case, f_max=f_max, k_e=k_e, controller=ambient)
+    amb = _run(label, setup, False, R_d)
     notes = (case2_initial_attitude()[1],) if case == 2 else ()
     return CaseComparison(case, LEE_TS, x_d, lee, amb, f_max, notes)

@@ -119,11 +119,14 @@ class OutputFeedbackStudy:
         return out
 
 
-def run_output_feedback(n: int = 1000, seed: int = 0) -> OutputFeedbackStudy:
+def run_output_feedback(
+    n: int = 1000, seed: int = 0, *, rate_radius: float = 0.0
+) -> OutputFeedbackStudy:
     """The study: every loop from the Fig. 1 initial state and from ``n`` Haar-random
-    attitudes at rest (``sample_states(seed, n)``); RK4 with ``dt = 0.01``."""
+    attitudes (``sample_states(seed, n, rate_radius=rate_radius)``: at rest by default, else
+    with body rates uniform in the ball of that radius, rad/s); RK4 with ``dt = 0.01``."""
     system, loops, x0, ts = output_feedback_setup(seed)
-    x0s = sample_states(seed, n)
+    x0s = sample_states(seed, n, rate_radius=rate_radius)
     fig1, batches = {}, {}
     for name, loop in loops.items():
         fig1[name] = simulate(system, loop, x0, ts, solver=RK4(), dt=OF_DT, throw=False)

@@ -41,8 +41,9 @@ def _positive_or_nan(y):
 
 def plot_quadrotor_case(comparison, *, title: str | None = None):
     """One of Lee 2010's cases, Lee against the ambient design: the 3-D path (desired and
-    both controllers), ``|x - x_d|``, ``|e_R|``, the total thrust and each controller's rotor
-    thrusts against time.
+    both controllers), ``|x - x_d|``, the geodesic attitude error to the flat reference's
+    ``R_d`` (the same quantity for both controllers, in degrees), the total thrust and each
+    controller's rotor thrusts against time.
 
     **Arguments:** ``comparison``, an [``ambient.experiments.CaseComparison``][]. With rotor
     limits, the rotor panels show the thrust applied (solid) and commanded (dotted), with the
@@ -56,20 +57,32 @@ def plot_quadrotor_case(comparison, *, title: str | None = None):
     grid = fig.add_gridspec(3, 2)
     ax3d = fig.add_subplot(grid[0, 0], projection="3d")
     # Lee's e3 points down: plot altitude -z so "up" is up.
-    ax3d.plot(c.x_d[:, 0], c.x_d[:, 1], -c.x_d[:, 2], "k--", lw=1.0, label="desired")
     for key, run in runs:
         p = run.trajectory.state("x")
         ok = np.all(np.isfinite(p), axis=1)
         ax3d.plot(p[ok, 0], p[ok, 1], -p[ok, 2], color=_QUAD_COLORS[key], lw=1.0, label=run.label)
+    # Drawn last and on top, so the flown paths do not hide it; its start marked, so a hover
+    # (a single point) shows too.
+    ax3d.plot(c.x_d[:, 0], c.x_d[:, 1], -c.x_d[:, 2], "k--", lw=1.6, label="desired",
+              zorder=10)  # fmt: skip
+    ax3d.scatter([c.x_d[0, 0]], [c.x_d[0, 1]], [-c.x_d[0, 2]], color="k", marker="x", s=30)
     ax3d.set_xlabel("$x_1$ (m)")
     ax3d.set_ylabel("$x_2$ (m)")
     ax3d.set_zlabel("$-x_3$ (m, up)")
+    # An axis along which nothing moves gets a 0.5 m span, not a 1e-16 one with offset ticks.
+    for get, set_ in ((ax3d.get_xlim, ax3d.set_xlim), (ax3d.get_ylim, ax3d.set_ylim),
+                      (ax3d.get_zlim, ax3d.set_zlim)):  # fmt: skip
+        lo, hi = get()
+        if hi - lo < 0.5:
+            mid = 0.5 * (lo + hi)
+            set_(mid - 0.25, mid + 0.25)
     ax3d.legend(fontsize="x-small", loc="upper left")
     panels = [
-        (fig.add_subplot(grid[0, 1]), "err_x", r"$|x - x_d|$ (m)", True),
-        (fig.add_subplot(grid[1, 0]), "err_R", r"$|e_R|$", True),
+        (fig.add_subplot(grid[0, 1]), "err_x", r"position error $|x - x_d|$ (m)", True),
+        (fig.add_subplot(grid[1, 0]), "angle_R_deg",
+         r"attitude error to $R_d$, geodesic angle (deg)", True),
         (fig.add_subplot(grid[1, 1]), "thrust", "total thrust $f$ (N)", False),
-    ]
+    ]  # fmt: skip
     for ax, name, label, log in panels:
         for key, run in runs:
             y = getattr(run, name)
@@ -77,6 +90,7 @@ def plot_quadrotor_case(comparison, *, title: str | None = None):
                 ax.semilogy(c.ts, _positive_or_nan(y), color=_QUAD_COLORS[key], label=run.label)
             else:
                 ax.plot(c.ts, y, color=_QUAD_COLORS[key], label=run.label)
+                ax.yaxis.set_major_formatter(_plain_formatter())
         ax.set_ylabel(label)
         ax.set_xlabel("time $t$ (s)")
         ax.grid(True, which="both", alpha=0.3)
@@ -101,8 +115,16 @@ def plot_quadrotor_case(comparison, *, title: str | None = None):
         ax.legend(fontsize="x-small", ncol=4)
     if title:
         fig.suptitle(title)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0.0, 0.0, 1.0, 0.97) if title else None)  # room for the title
     return fig
+
+
+def _plain_formatter():
+    from matplotlib.ticker import ScalarFormatter
+
+    f = ScalarFormatter(useOffset=False)
+    f.set_scientific(False)
+    return f
 
 
 def plot_quadrotor_monte_carlo(mc, *, labels=None, title: str | None = None):
@@ -158,5 +180,5 @@ def plot_quadrotor_monte_carlo(mc, *, labels=None, title: str | None = None):
     axes[0, 0].legend(fontsize="x-small")
     if title:
         fig.suptitle(title)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0.0, 0.0, 1.0, 0.97) if title else None)
     return fig
