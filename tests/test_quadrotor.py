@@ -350,3 +350,71 @@ def test_median_interval_is_the_order_statistic_interval():
     med, lo, hi = EX.median_interval(v)
     assert (med, lo, hi) == (5.5, 2.0, 9.0)
     assert np.isnan(EX.median_interval([np.nan, 1.0])[1])
+
+
+# -- general rotor geometry (rotorpy's "x" layouts, full inertia) ---------------------------
+def _allocation_numpy(positions, signs, c):
+    # Rotor i at r_i pushes f_i along -e3: torque r_i x (-f_i e3) = f_i (-r_y, r_x, 0), plus
+    # its reaction torque c s_i f_i about e3.
+    cols = [
+        np.concatenate([[1.0], np.cross(r, -E3) + c * s * E3])
+        for r, s in zip(positions, signs, strict=True)
+    ]
+    return np.stack(cols, axis=1)
+
+
+def test_lee_layout_from_positions_is_lee_bit_for_bit():
+    lee = Q.Quadrotor()
+    same = Q.Quadrotor(
+        rotor_positions=D * np.array([[1, 0, 0], [0, 1, 0], [-1, 0, 0], [0, -1, 0]]),
+        rotor_directions=[-1, 1, -1, 1],
+    )
+    np.testing.assert_array_equal(np.asarray(same.allocation()), Q.allocation_matrix())
+    assert float(same.arm) == D
+    np.testing.assert_array_equal(np.asarray(lee.allocation()), np.asarray(same.allocation()))
+
+
+def test_an_x_layout_with_full_inertia_and_a_thrust_floor():
+    d = 0.17 / np.sqrt(2.0)
+    pos = np.array([[d, d, 0.0], [d, -d, 0.0], [-d, -d, 0.0], [-d, d, 0.0]])
+    signs = np.array([1.0, -1.0, 1.0, -1.0])
+    inertia = np.array([[3.65e-3, 1e-5, -2e-5], [1e-5, 3.68e-3, 3e-6], [-2e-5, 3e-6, 7.03e-3]])
+    q = Q.Quadrotor(0.5, inertia, c_tau_f=0.0244, rotor_positions=pos, rotor_directions=signs,
+                    f_max=12.0, f_min=0.5)  # fmt: skip
+    A = _allocation_numpy(pos, signs, 0.0244)
+    np.testing.assert_allclose(np.asarray(q.allocation()), A, rtol=0, atol=1e-15)
+    assert float(q.arm) == pytest.approx(0.17, rel=1e-12)
+    rotors = np.array([-1.0, 3.0, 20.0, 2.0])
+    np.testing.assert_allclose(
+        np.asarray(q.applied_input(A @ rotors)), A @ np.array([0.5, 3.0, 12.0, 2.0]), atol=1e-12
+    )
+    # Euler's equations with the full inertia, against NumPy.
+    s = np.array(Q.hover_state())
+    s[15:] = [0.3, -0.2, 0.5]
+    u = A @ np.array([1.0, 1.5, 2.0, 1.2])
+    dW = np.linalg.solve(inertia, u[1:] - np.cross(s[15:], inertia @ s[15:]))
+    np.testing.assert_allclose(np.asarray(q.dynamics(jnp.asarray(s), u))[15:], dW, rtol=1e-12)
+    # The headroom under f_max and above f_min sizes the default rotor-thrust weight.
+    hover = 0.5 * G / 4
+    _, Ru = Q.default_weights(q)
+    A_inv = np.linalg.inv(A)
+    f = min(hover, 12.0 - hover, hover - 0.5)
+    np.testing.assert_allclose(Ru, A_inv.T @ A_inv / f**2, rtol=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("kw", "error", "match"),
+    [
+        ({"arm": 0.2, "rotor_positions": np.eye(4, 3)}, ambient.ArgumentError, "not both"),
+        ({"rotor_positions": np.eye(3)}, ambient.ShapeError, r"shape \(4, 3\)"),
+        ({"rotor_positions": np.ones((4, 3))}, ambient.ArgumentError, "singular allocation"),
+        ({"rotor_directions": [1, 1, 0.5, -1]}, ambient.ArgumentError, r"\+1 or -1"),
+        ({"rotor_directions": [1, 1, 1, 1]}, ambient.ArgumentError, "singular allocation"),
+        ({"rotor_positions": np.full((4, 3), np.nan)}, ambient.NonFiniteError, "finite"),
+        ({"f_max": 5.0, "f_min": 5.0}, ambient.ArgumentError, "f_min must be below f_max"),
+        ({"f_max": 5.0, "f_min": -1.0}, ambient.ArgumentError, "f_min must be a number >= 0"),
+    ],
+)
+def test_bad_rotor_geometry_is_refused_by_name(kw, error, match):
+    with pytest.raises(error, match=match):
+        Q.Quadrotor(**kw)

@@ -62,8 +62,8 @@ def default_weights(
     they follow from the vehicle, with ``tau`` its
     [``vehicle_time_scale``][ambient.quadrotor.vehicle_time_scale]: ``position = 2 arm / 3``,
     ``velocity = position / tau``, ``rate = 0.2 / tau`` and ``rotor_thrust`` the hover thrust
-    of one rotor ``m g / 4``, or the headroom ``f_max - m g / 4`` when the rotors are limited
-    and that is smaller. For Lee's 4.34 kg vehicle: 0.21 m, 1.0 m/s, 0.98 rad/s, 10.6 N.
+    of one rotor ``m g / 4``, or the headroom ``f_max - m g / 4`` (or ``m g / 4 - f_min``) when
+    the rotors are limited and that is smaller. For Lee's 4.34 kg vehicle: 0.21 m, 1.0 m/s, 0.98 rad/s, 10.6 N.
     ``yaw_thrust`` (default ``rotor_thrust``) is the rotor-thrust excursion a yaw torque may
     take: a yaw torque costs ``1 / (4 c)`` newtons of rotor thrust per newton metre, so yaw is
     the slowest mode unless it is priced apart (the LQR pole of yaw at hover is -1.3 for Lee's
@@ -86,7 +86,8 @@ def default_weights(
     if rotor_thrust is None:
         rotor_thrust = hover_rotor
         if bool(quadrotor.rotor_limits):
-            rotor_thrust = min(hover_rotor, float(quadrotor.f_max) - hover_rotor)
+            room = (float(quadrotor.f_max) - hover_rotor, hover_rotor - float(quadrotor.f_min))
+            rotor_thrust = min(hover_rotor, *room)
     for name, v in (
         ("position", position),
         ("velocity", velocity),

@@ -59,6 +59,10 @@ LEE_INERTIA = np.diag([0.0820, 0.0845, 0.1377])
 LEE_ARM = 0.315
 LEE_C_TAU_F = 8.004e-4
 GRAVITY = 9.81
+# Lee's rotors: 1 on e1, 2 on e2, 3 on -e1, 4 on -e2, each turning so that its reaction torque
+# about e3 has the sign below (the last row of Lee's eq. (1), [-c, c, -c, c]).
+LEE_ROTOR_UNITS = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+LEE_ROTOR_DIRECTIONS = np.array([-1.0, 1.0, -1.0, 1.0])
 
 
 def pack_state(x, v, R, Omega) -> jax.Array:
@@ -95,7 +99,7 @@ class Quadrotor(AbstractSystem):
         dOmega/dt = J^-1 (M - Omega x J Omega)
 
     where ``(f, M)`` is the input ``u`` (shape ``(4,)``), or, with rotor limits, the thrust and
-    torque the four rotors can deliver: ``A clip(A^-1 u, 0, f_max)``
+    torque the four rotors can deliver: ``A clip(A^-1 u, f_min, f_max)``
     ([``applied_input``][ambient.quadrotor.Quadrotor.applied_input],
     [``allocation_matrix``][ambient.quadrotor.allocation_matrix]).
 
@@ -104,15 +108,23 @@ class Quadrotor(AbstractSystem):
     - ``mass``: ``m > 0`` in kg (4.34); ``inertia``: ``J``, symmetric positive definite,
       shape ``(3, 3)`` (``diag(0.0820, 0.0845, 0.1377)`` kg m^2); ``gravity``: ``g >= 0``
       (9.81).
-    - ``arm``: ``d > 0`` in m (0.315); ``c_tau_f``: ``c > 0`` in m (8.004e-4).
+    - ``arm``: ``d > 0`` in m (0.315), Lee's "+" layout: rotors at ``d e1, d e2, -d e1,
+      -d e2``; ``c_tau_f``: ``c > 0`` in m (8.004e-4), the rotor's torque-to-thrust ratio.
+    - ``rotor_positions``: instead of ``arm``, any four rotor positions in the body frame
+      (``e3`` down), shape ``(4, 3)``, each rotor's thrust along ``-e3``; ``arm`` is then
+      their mean distance from the ``e3`` axis. ``rotor_directions``: shape ``(4,)``, each
+      ``+1`` or ``-1``, the sign of rotor ``i``'s reaction torque ``c f_i`` about ``e3``
+      (default Lee's ``(-1, 1, -1, 1)``). The allocation is then
+      ``A = [[1, ...], [-r_y,i], [r_x,i], [c s_i]]``.
     - ``k_e``: the constraint gain, ``>= 0``.
     - ``f_max``: ``None`` (default) for no rotor limits, so any ``(f, M)`` is applied, negative
       thrust included; or a positive per-rotor limit, so each rotor gives
-      ``0 <= f_i <= f_max``.
+      ``f_min <= f_i <= f_max``; ``f_min``: ``0 <= f_min < f_max`` (0), used only with
+      ``f_max``.
     - ``saturation``: with rotor limits, ``"clip"`` (default) clips each rotor thrust to
-      ``[0, f_max]``; ``"yaw_first"`` keeps the collective thrust and roll/pitch torque and
+      ``[f_min, f_max]``; ``"yaw_first"`` keeps the collective thrust and roll/pitch torque and
       gives up yaw torque first: it scales the yaw torque by the largest ``s`` in ``[0, 1]``
-      that keeps every rotor in ``[0, f_max]``, and clips only what is still out of range.
+      that keeps every rotor in ``[f_min, f_max]``, and clips only what is still out of range.
     - ``position_bound``: ``> 0`` in m (100), how far from its reference the vehicle may be
       before a run counts as lost: past it the run ends ``diverged``
       ([``state_margin``][ambient.quadrotor.Quadrotor.state_margin]), never ``success``.
@@ -120,7 +132,8 @@ class Quadrotor(AbstractSystem):
     **Raises:** [``ArgumentError``][ambient.ArgumentError] naming a bad parameter
     ([``ArgumentTypeError``][ambient.ArgumentTypeError] for a boolean or a non-number);
     [``GainConditionError``][ambient.GainConditionError] for an inertia that is not symmetric
-    positive definite.
+    positive definite; [``ShapeError``][ambient.ShapeError] for rotor positions or directions of
+    another shape.
     """
 
     mass: jax.Array
@@ -128,9 +141,11 @@ class Quadrotor(AbstractSystem):
     gravity: jax.Array
     arm: jax.Array
     c_tau_f: jax.Array
+    rotor_positions: jax.Array
+    rotor_directions: jax.Array
     k_e: jax.Array
     # Arrays, not static flags, so runs with and without limits share one compilation:
-    # [f_min, f_max] = [-inf, inf] without limits, [0, f_max] with them.
+    # [f_min, f_max] = [-inf, inf] without limits, [f_min, f_max] (f_min 0 by default) with them.
     rotor_limits: jax.Array
     f_min: jax.Array
     f_max: jax.Array
@@ -145,10 +160,13 @@ class Quadrotor(AbstractSystem):
         inertia=None,
         *,
         gravity: float = GRAVITY,
-        arm: float = LEE_ARM,
+        arm: float | None = None,
         c_tau_f: float = LEE_C_TAU_F,
+        rotor_positions=None,
+        rotor_directions=None,
         k_e: float = 1.0,
         f_max: float | None = None,
+        f_min: float = 0.0,
         position_bound: float = 100.0,
         saturation: str = "clip",
     ):
@@ -159,13 +177,14 @@ class Quadrotor(AbstractSystem):
         self.mass = jnp.asarray(positive_number("mass", mass))
         self.inertia = jnp.asarray(inertia)
         self.gravity = jnp.asarray(g)
-        self.arm = jnp.asarray(positive_number("arm", arm))
-        self.c_tau_f = jnp.asarray(positive_number("c_tau_f", c_tau_f))
+        c = positive_number("c_tau_f", c_tau_f)
+        positions, directions, d = _rotor_geometry(arm, rotor_positions, rotor_directions, c)
+        self.arm = jnp.asarray(d)
+        self.c_tau_f = jnp.asarray(c)
+        self.rotor_positions = jnp.asarray(positions)
+        self.rotor_directions = jnp.asarray(directions)
         self.k_e = check_gain(k_e)
-        limited = f_max is not None
-        self.rotor_limits = jnp.asarray(limited)
-        self.f_min = jnp.asarray(0.0 if limited else -np.inf)
-        self.f_max = jnp.asarray(positive_number("f_max", f_max) if limited else np.inf)
+        self.rotor_limits, self.f_min, self.f_max = _rotor_limits(f_min, f_max)
         self.position_bound = jnp.asarray(positive_number("position_bound", position_bound))
         if saturation not in ("clip", "yaw_first"):
             raise ArgumentError(f"saturation must be 'clip' or 'yaw_first', got {saturation!r}.")
@@ -219,18 +238,14 @@ class Quadrotor(AbstractSystem):
 
     # -- rotors ---------------------------------------------------------------------------
     def allocation(self) -> jax.Array:
-        """``A`` of [``allocation_matrix``][ambient.quadrotor.allocation_matrix] for this arm and
-        ``c_tau_f``, shape ``(4, 4)``."""
-        d, c = self.arm, self.c_tau_f
-        z = jnp.zeros_like(d)
-        one = jnp.ones_like(d)
+        """``A`` with ``(f, M) = A (f_1, ..., f_4)``, shape ``(4, 4)``: rows ``1``, ``-r_y,i``,
+        ``r_x,i`` and ``c s_i`` (rotor ``i`` at ``r_i``, thrust ``f_i`` along ``-e3``, reaction
+        torque sign ``s_i``); [``allocation_matrix``][ambient.quadrotor.allocation_matrix] for
+        Lee's layout."""
+        r = self.rotor_positions
+        # 0 - r_y, not -r_y: Lee's layout gives +0.0 where allocation_matrix has 0.
         return jnp.stack(
-            [
-                jnp.stack([one, one, one, one]),
-                jnp.stack([z, -d, z, d]),
-                jnp.stack([d, z, -d, z]),
-                jnp.stack([-c, c, -c, c]),
-            ]
+            [jnp.ones(4), 0.0 - r[:, 1], r[:, 0], self.c_tau_f * self.rotor_directions]
         )
 
     def rotor_thrusts(self, u) -> jax.Array:
@@ -239,7 +254,7 @@ class Quadrotor(AbstractSystem):
 
     def applied_rotor_thrusts(self, u) -> jax.Array:
         """The rotor thrusts delivered for input ``u``:
-        [``rotor_thrusts``][ambient.quadrotor.Quadrotor.rotor_thrusts], clipped to ``[0, f_max]``
+        [``rotor_thrusts``][ambient.quadrotor.Quadrotor.rotor_thrusts], clipped to ``[f_min, f_max]``
         with rotor limits, after giving up yaw torque first with ``saturation="yaw_first"``.
         Shape ``(4,)``."""
         u = check_shape("u", u, (4,))
@@ -255,7 +270,7 @@ class Quadrotor(AbstractSystem):
 
     def applied_input(self, u) -> jax.Array:
         """``(f, M)`` that acts on the body, shape ``(4,)``: ``u`` itself without rotor limits,
-        ``A clip(A^-1 u, 0, f_max)`` with them."""
+        ``A clip(A^-1 u, f_min, f_max)`` with them."""
         u = check_shape("u", u, (4,))
         # Without limits u itself, not A A^-1 u, so the model is Lee's to the last bit.
         return jnp.where(self.rotor_limits, self.allocation() @ self.applied_rotor_thrusts(u), u)
@@ -275,6 +290,58 @@ class Quadrotor(AbstractSystem):
         dv = self.gravity * e3 - (f / self.mass) * (R @ e3)
         dOmega = jnp.linalg.solve(J, M - jnp.cross(Omega, J @ Omega))
         return jnp.concatenate([v, dv, (R @ so3.hat(Omega)).reshape(9), dOmega])
+
+
+def _rotor_geometry(arm, rotor_positions, rotor_directions, c_tau_f: float = LEE_C_TAU_F):
+    """Checked rotor positions (shape ``(4, 3)``), reaction-torque signs (``(4,)``) and the
+    arm (their mean distance from the ``e3`` axis) for
+    [``Quadrotor``][ambient.quadrotor.Quadrotor]'s ``arm``, ``rotor_positions`` and
+    ``rotor_directions``; Lee's layout when both ``arm`` and ``rotor_positions`` are ``None``.
+
+    **Raises:** [``ArgumentError``][ambient.ArgumentError] for both ``arm`` and
+    ``rotor_positions``, a direction other than ``+-1``, or a layout whose allocation is
+    singular (rotors on one line, say); [``ShapeError``][ambient.ShapeError] for other shapes.
+    """
+    if rotor_positions is None:
+        d = positive_number("arm", LEE_ARM if arm is None else arm)
+        positions = d * LEE_ROTOR_UNITS
+    else:
+        if arm is not None:
+            raise ArgumentError(
+                f"give arm (Lee's '+' layout) or rotor_positions, not both; got arm={arm!r}."
+            )
+        positions = concrete_matrix("rotor_positions", rotor_positions, (4, 3))
+        d = float(np.mean(np.hypot(positions[:, 0], positions[:, 1])))
+    if rotor_directions is None:
+        directions = LEE_ROTOR_DIRECTIONS.copy()
+    else:
+        directions = concrete_matrix("rotor_directions", rotor_directions, (4,))
+        if not np.all(np.abs(directions) == 1.0):
+            raise ArgumentError(
+                f"rotor_directions must be +1 or -1 each (the sign of each rotor's reaction "
+                f"torque about e3), got {directions.tolist()}."
+            )
+    A = np.stack([np.ones(4), -positions[:, 1], positions[:, 0], c_tau_f * directions])
+    sv = np.linalg.svd(A, compute_uv=False)
+    if not sv[-1] > 1e-9 * sv[0]:
+        raise ArgumentError(
+            f"the rotor layout {positions.tolist()} with directions {directions.tolist()} "
+            f"gives a singular allocation (singular values {sv.tolist()}): four rotors must "
+            "reach the thrust and all three torques; place them around the centre of mass "
+            "with alternating directions."
+        )
+    return positions, directions, d
+
+
+def _rotor_limits(f_min, f_max) -> tuple[jax.Array, jax.Array, jax.Array]:
+    # Arrays, not static flags: [-inf, inf] without limits, [f_min, f_max] with them.
+    if f_max is None:
+        return jnp.asarray(False), jnp.asarray(-np.inf), jnp.asarray(np.inf)
+    hi = positive_number("f_max", f_max)
+    lo = positive_number("f_min", f_min, allow_zero=True, what="a number >= 0")
+    if not lo < hi:
+        raise ArgumentError(f"f_min must be below f_max, got f_min={f_min!r}, f_max={f_max!r}.")
+    return jnp.asarray(True), jnp.asarray(lo), jnp.asarray(hi)
 
 
 def attitude_error(R, R_c) -> jax.Array:
