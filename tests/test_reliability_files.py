@@ -134,6 +134,15 @@ def test_a_sweep_on_dask_whose_directory_vanishes_loses_nothing(tmp_path, refere
     _same(e.value.result, reference)
 
 
+def test_a_manifest_that_cannot_be_read_is_named(tmp_path):
+    # A directory where manifest.json goes: refused on resume and by load_batch, naming it.
+    (tmp_path / "manifest.json").mkdir()
+    for call in (lambda: _run(tmp_path), lambda: ambient.load_batch(tmp_path)):
+        with pytest.raises(ambient.SweepFileError, match="manifest.json cannot be read") as e:
+            call()
+        assert str(tmp_path / "manifest.json") in str(e.value) and "Delete it" in str(e.value)
+
+
 def test_a_sweep_directory_that_cannot_be_made_is_named_before_the_run(tmp_path):
     calls = []
     blocker = tmp_path / "file"

@@ -31,6 +31,7 @@ from .._errors import (
     AmbientWarning,
     SweepFileError,
     SweepMismatchError,
+    SweepNotFoundError,
     SweepVanishedError,
     SweepWriteError,
 )
@@ -327,6 +328,9 @@ def read_manifest(path: Path) -> dict:
         data = json.loads(path.read_bytes())
     except (json.JSONDecodeError, UnicodeDecodeError) as e:
         raise SweepFileError(f"{path} is not valid JSON ({e}). {fix}") from None
+    except OSError as e:  # a directory in its place, unreadable, or gone since it was seen
+        kind = SweepNotFoundError if isinstance(e, FileNotFoundError) else SweepFileError
+        raise kind(f"{path} cannot be read ({e.strerror or e}). {fix}") from None
     if not isinstance(data, dict):
         raise SweepFileError(
             f"{path} holds a JSON {type(data).__name__}, not a sweep manifest (an object). {fix}"
