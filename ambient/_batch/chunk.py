@@ -119,7 +119,8 @@ def _equal(a: Any, b: Any) -> bool:
 def _summarize(spec: BatchSpec, system, controller, x0):
     """Run one trajectory and reduce it; written for one ``x0`` of shape ``(n,)``."""
     ts = spec.ts
-    xs, _, us, code, _ = solve(system, controller, x0, ts, spec.integrator, scalarized=spec.fast)
+    sol = solve(system, controller, x0, ts, spec.integrator, scalarized=spec.fast)
+    xs, us, code = sol.xs, sol.us, sol.code
     x_refs, _ = jax.vmap(controller.reference)(ts)
     metrics = jax.vmap(system.metrics)(xs, x_refs)
     err = jnp.max(jnp.stack([metrics[k] for k in spec.converge_on]), axis=0)  # (T,)
@@ -168,9 +169,9 @@ def _solve_chunk(spec: BatchSpec, x0s):
 
 _solve_chunk_jit = eqx.filter_jit(_solve_chunk)
 _solve_chunk_lean_jit = filter_jit(_solve_chunk, LEAN_COMPILER_OPTIONS)
-_solve_chunk_fast_jit = filter_jit(
-    _solve_chunk, {**LEAN_COMPILER_OPTIONS, **FAST_COMPILER_OPTIONS}
-)
+# Not the lean options: the fast path is chosen for long runs, where XLA's fusion emitters
+# pay for their compilation (benchmarks/README.md, "Fusion emitters on the fast path").
+_solve_chunk_fast_jit = filter_jit(_solve_chunk, FAST_COMPILER_OPTIONS)
 
 
 def solve_chunk(spec: BatchSpec, x0s) -> dict[str, np.ndarray]:

@@ -14,6 +14,7 @@ import numpy as np
 from .._core.controller import explain_failure
 from .._core.layout import StateLayout
 from .._errors import UnknownKeyError
+from .._files import writing
 from .status import Status, classify, run_status
 
 
@@ -64,6 +65,9 @@ class Trajectory:
       save time, shape ``(T,)``; ``max_drift``: its largest finite value.
     - ``n_steps``, ``max_steps``: the solver steps taken and allowed; ``drift_tol``: the
       drift bound the run was judged by (``None``: none).
+    - ``t_stalled``: for a ``"non_finite"`` adaptive run that stalled between saves, rejecting
+      every step into NaN or infinite states that no save shows, the time it stalled at
+      (``t_failure`` is the first save time it did not reach); ``nan`` otherwise.
     """
 
     ts: np.ndarray
@@ -81,6 +85,7 @@ class Trajectory:
     max_steps: int | None = None
     drift_tol: float | None = None
     explanation: str = ""
+    t_stalled: float = float("nan")
 
     @classmethod
     def from_arrays(
@@ -96,11 +101,13 @@ class Trajectory:
         n_steps: int | None = None,
         options=None,
         x0=None,
+        t_stalled: float = float("nan"),
     ) -> Trajectory:
         """Wrap a solve's arrays. ``code`` is the solver's verdict
         (``ambient._simulation.status.solver_code``); ``options`` the
         [``SolveOptions``][ambient.SolveOptions] of the run; ``x0`` the initial state, where a
-        run that failed before any finite save asks its controller why."""
+        run that failed before any finite save asks its controller why; ``t_stalled`` the
+        solve's (``nan``: none)."""
         drift_tol = None if options is None else options.drift_tol
         bound = jnp.asarray(np.inf if drift_tol is None else drift_tol, dtype=jnp.float64)
         x_refs, batched, drift, status, t_failure, max_drift = _references_and_metrics(
@@ -128,6 +135,7 @@ class Trajectory:
             max_steps=None if options is None else options.max_steps,
             drift_tol=drift_tol,
             explanation=_explain(controller, run_status(status), ts, xs, np.asarray(zs), us, x0),
+            t_stalled=float(t_stalled),
         )
 
     @property
@@ -148,9 +156,15 @@ class Trajectory:
             )
         if self.status == "non_finite":
             why = f" {self.explanation}" if self.explanation else ""
+            stalled = (
+                f"; the solver stalled at t = {self.t_stalled:.6g}, rejecting every step into "
+                "NaN or infinite states"
+                if np.isfinite(self.t_stalled)
+                else ""
+            )
             return (
-                f"{head}: the state is non-finite from t = {self.t_failure:g}{last} (a "
-                "controller whose output is NaN or infinite there, at a singular point of "
+                f"{head}: the state is non-finite from t = {self.t_failure:g}{last}{stalled} "
+                "(a controller whose output is NaN or infinite there, at a singular point of "
                 f"its law, does this too).{why}"
             )
         if self.status == "left_manifold":
@@ -194,6 +208,10 @@ class Trajectory:
         ``columns`` names metrics (default: all, in order) or components of the state layout;
         a component expands to one column per entry, named as
         [``columns``][ambient.Component.columns] does (``Omega_1, Omega_2, Omega_3``).
+
+        **Raises:** [``UnknownKeyError``][ambient.UnknownKeyError] for a name that is neither;
+        [``OutputPathError``][ambient.OutputPathError] when ``path`` cannot be written (its
+        directory missing, a directory in its place, read-only).
         """
         columns = list(self.metrics) if columns is None else list(columns)
         names = self.layout.names
@@ -211,14 +229,15 @@ class Trajectory:
             else:
                 header += self.layout.component(c).columns()
                 data.append(self.state(c).reshape(len(self.ts), -1))
-        np.savetxt(
-            path,
-            np.column_stack(data),
-            delimiter=",",
-            header=",".join(header),
-            comments="",
-            fmt="%.17g",
-        )
+        with writing(path, "CSV file"):
+            np.savetxt(
+                path,
+                np.column_stack(data),
+                delimiter=",",
+                header=",".join(header),
+                comments="",
+                fmt="%.17g",
+            )
 
     def plot(self, **kwargs):
         """Plot the metrics against time; see [``ambient.plot.plot_trajectory``][]."""
