@@ -20,12 +20,15 @@ import numpy as np
 from .._batch.report import binomial_interval
 from .._batch.result import BatchResult
 from .._batch.sweep import simulate_batch
+from .._files import make_directory, writing
 from .._simulation.simulate import simulate
 from .._simulation.solvers import RK4
 from .._simulation.trajectory import Trajectory
-from .._tune.tune import Parametrization
+from .._tune.cost import MonteCarloCost
+from .._tune.tune import Parametrization, TuneResult, tune
 from ..estimation import AmbientEKF, AmbientObserver, OutputFeedback, benchmark_sensors
 from ..rigid_body.sampling import sample_states
+from ..rigid_body.tuning import PDGains
 from .montecarlo import ANGLE_BINS, recovered_by_angle
 from .paper import stabilization_setup
 
@@ -116,11 +119,14 @@ class OutputFeedbackStudy:
         return out
 
 
-def run_output_feedback(n: int = 1000, seed: int = 0) -> OutputFeedbackStudy:
+def run_output_feedback(
+    n: int = 1000, seed: int = 0, *, rate_radius: float = 0.0
+) -> OutputFeedbackStudy:
     """The study: every loop from the Fig. 1 initial state and from ``n`` Haar-random
-    attitudes at rest (``sample_states(seed, n)``); RK4 with ``dt = 0.01``."""
+    attitudes (``sample_states(seed, n, rate_radius=rate_radius)``: at rest by default, else
+    with body rates uniform in the ball of that radius, rad/s); RK4 with ``dt = 0.01``."""
     system, loops, x0, ts = output_feedback_setup(seed)
-    x0s = sample_states(seed, n)
+    x0s = sample_states(seed, n, rate_radius=rate_radius)
     fig1, batches = {}, {}
     for name, loop in loops.items():
         fig1[name] = simulate(system, loop, x0, ts, solver=RK4(), dt=OF_DT, throw=False)
@@ -136,9 +142,9 @@ def write_output_feedback(study: OutputFeedbackStudy, out: Path) -> list[Path]:
     attitude error against time per loop, and the converged fraction by initial angle)."""
     import matplotlib.pyplot as plt
 
-    out.mkdir(parents=True, exist_ok=True)
+    out = make_directory(out)
     csv_path, png = out / "output_feedback.csv", out / "output_feedback.png"
-    with open(csv_path, "w", newline="") as f:
+    with writing(csv_path, "CSV file"), open(csv_path, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=CSV_HEADER.split(","))
         w.writeheader()
         for row in study.rows():
@@ -159,8 +165,11 @@ def write_output_feedback(study: OutputFeedbackStudy, out: Path) -> list[Path]:
     )
     ax1.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(png, dpi=120)
-    plt.close(fig)
+    try:
+        with writing(png, "figure"):
+            fig.savefig(png, dpi=120)
+    finally:
+        plt.close(fig)
     return [png, csv_path]
 
 
@@ -187,3 +196,95 @@ class JointGains(Parametrization):
 
     def check(self, system, controller):
         self.inner.check(system, controller.controller)
+
+
+#: The joint-tuning study's settings: training horizon and save grid, Adam steps and rate.
+TUNE_TS = np.linspace(0.0, 2.0, 21)
+TUNE_STEPS = 15
+TUNE_LEARNING_RATE = 0.1
+#: Held-out initial states and noise come from ``seed + HELD_OUT`` (training: ``seed``).
+HELD_OUT = 1000
+
+
+@dataclasses.dataclass(frozen=True)
+class JointTuningStudy:
+    """The observer loop's PD gains and observer gain tuned together (issue 19.4), and both
+    pairs on held-out runs: ``tuning`` is the [``TuneResult``][ambient.TuneResult];
+    ``untuned``, ``tuned`` the held-out batches (``n`` Haar-random attitudes at rest, another
+    noise key, 10 s); ``cost_untuned``, ``cost_tuned`` the training cost of both pairs on the
+    held-out states (first ``n_train`` of them, training horizon)."""
+
+    tuning: TuneResult
+    untuned: BatchResult
+    tuned: BatchResult
+    cost_untuned: float
+    cost_tuned: float
+    n_train: int
+    seed: int
+
+    def rows(self) -> list[dict]:
+        """One row per pair: converged fraction (95% Wilson interval), median and 95th
+        percentile of the final attitude error (degrees), held-out training cost."""
+        out = []
+        for name, b, c in (("untuned", self.untuned, self.cost_untuned),
+                           ("tuned", self.tuned, self.cost_tuned)):  # fmt: skip
+            k, n = int(np.sum(b.converged)), len(b)
+            final = angle_deg(b.final_metrics["err_R"])
+            out.append(
+                {
+                    "gains": name,
+                    "n": n,
+                    "converged_fraction": k / n,
+                    "ci": binomial_interval(k, n),
+                    "median_final_error_deg": float(np.nanmedian(final)),
+                    "p95_final_error_deg": float(np.nanpercentile(final, 95)),
+                    "held_out_cost": c,
+                }
+            )
+        return out
+
+
+def joint_tuning_study(
+    n_train: int = 8, n_held_out: int = 1000, *, seed: int = 0, steps: int = TUNE_STEPS
+) -> JointTuningStudy:
+    """Tune ``JointGains(PDGains(), L0)`` on the observer loop (Adam, ``steps`` steps, learning
+    rate ``TUNE_LEARNING_RATE``) over ``n_train`` Haar-random attitudes at rest and the
+    training horizon ``TUNE_TS``, with the noise key ``seed``; then run the untuned and the
+    tuned pair from ``n_held_out`` other attitudes with another noise key (``seed +
+    HELD_OUT``) over 10 s, as the output-feedback study does."""
+    system, pd, _, _ = stabilization_setup()
+    sensors = benchmark_sensors()
+    observer = AmbientObserver.from_design(sensors)
+    train_loop = OutputFeedback(system, pd, observer, sensors, key=seed)
+    params = JointGains(PDGains(), observer.gain)
+    cost = MonteCarloCost(sample_states(seed, n_train), TUNE_TS, dt=OF_DT)
+    result = tune(params, system, train_loop, cost, steps=steps,
+                  learning_rate=TUNE_LEARNING_RATE)  # fmt: skip
+    held = seed + HELD_OUT
+    untuned = OutputFeedback(system, pd, observer, sensors, key=held)
+    _, tuned = params.apply(result.theta, system, untuned)
+    x0s = sample_states(held, n_held_out)
+    held_cost = MonteCarloCost(x0s[:n_train], TUNE_TS, dt=OF_DT)
+    batches = [
+        simulate_batch(
+            system,
+            loop,
+            x0s,
+            OF_TS,
+            solver=RK4(),
+            dt=OF_DT,
+            threshold=THRESHOLD,
+            converge_on=["err_R"],
+            progress=False,
+        )  # fmt: skip
+        for loop in (untuned, tuned)
+    ]
+    return JointTuningStudy(
+        tuning=result,
+        untuned=batches[0],
+        tuned=batches[1],
+        cost_untuned=float(held_cost(system, untuned)),
+        cost_tuned=float(held_cost(system, tuned)),
+        n_train=n_train,
+        seed=seed,
+    )
