@@ -39,6 +39,7 @@ nav:
       - Monte-Carlo verification: tutorials/monte-carlo.md
       - Attitude estimation: tutorials/estimation.md
       - Output feedback: tutorials/output-feedback.md
+      - The quadrotor: tutorials/quadrotor.md
   - API reference:
       - ambient: api/ambient.md
       - ambient.rigid_body: api/rigid_body.md

@@ -159,6 +159,19 @@ def _estimation(ns, out):
     assert drift["ambient observer"] < 1e-6 and drift["MEKF"] < 1e-12
 
 
+def _quadrotor(ns, out):
+    text = "".join(out)
+    np.testing.assert_allclose(ns["modes"], [-2.0] * 6, atol=1e-9)  # -2 k_e
+    assert "k_e = 0: NotStabilizableError" in text
+    settle, cases = ns["settle"], ns["cases"]
+    # What the page says: case 1 the TV-LQR settles first, case 2 Lee's controller does.
+    assert settle[(1, "ambient TV-LQR")] < settle[(1, "Lee")]
+    assert settle[(2, "Lee")] < settle[(2, "ambient LQR at hover")]
+    c2 = cases[2]
+    assert abs(c2.lee.angle_R_deg[0] - 178.2) < 0.05 and c2.lee.err_R[0] < 0.05
+    assert np.nanmax(c2.ambient.thrust) > 5 * np.nanmax(c2.lee.thrust)
+
+
 CHECKS = {
     "index.md": _getting_started,
     "method.md": _method,
@@ -166,6 +179,7 @@ CHECKS = {
     "tutorials/rigid-body-design.md": _rigid_body_design,
     "tutorials/monte-carlo.md": _monte_carlo,
     "tutorials/estimation.md": _estimation,
+    "tutorials/quadrotor.md": _quadrotor,
 }
 
 
