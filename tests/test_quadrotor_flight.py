@@ -217,6 +217,11 @@ def test_monte_carlo_records_the_peak_rotor_thrust_of_each_trajectory():
     assert np.all(np.linalg.norm(x0s[:, 15:], axis=1) <= 1.0)
     by_angle = mc.by_angle("nominal", "lqr")
     assert by_angle[:, 0].sum() == 4
+    # Every final status has a column, and they add up to n; a recovery is a final converged.
+    assert set(row.statuses) == {str(s) for s in ambient.Status} - {"success"}
+    assert sum(row.statuses.values()) == row.n == 4
+    assert row.recovered * row.n == row.statuses["converged"]
+    assert mc.by_tilt("nominal", "lqr")[:, 0].sum() == mc.by_yaw("nominal", "lqr")[:, 0].sum() == 4
     # The peak over the save times of max_i (A^-1 u)_i, recomputed independently: NumPy RK4
     # of the same closed loop (dt = 0.005, saved every 0.05 s) and u = u0 - K (x - x_hover).
     ctrl = Q.hover_lqr(Q.Quadrotor())[0]

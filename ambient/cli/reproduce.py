@@ -210,48 +210,29 @@ def reproduce_quadrotor(out: Path, *, rotor_limits: bool = True) -> list[Path]:
 def reproduce_quadrotor_monte_carlo(out: Path, *, n: int = 500, seed: int = 0) -> list[Path]:
     """The Monte-Carlo comparison ([``ambient.experiments.monte_carlo_comparison``][]) with
     ``n`` trajectories per controller and scenario: writes ``quadrotor_montecarlo.md`` (the
-    table), ``.json`` (rows, per-angle fractions and settings), ``.npz`` (per trajectory:
-    initial angle, status, recovery time, final ``err_x`` and drift, peak rotor thrust) and
-    ``.png``."""
+    table, the paired comparison with Lee's controller and the recovered fraction by tilt),
+    ``.json`` (rows, fractions by tilt and yaw, paired tests, settings), ``.npz`` (per
+    trajectory: initial angle, tilt and yaw, final and RK4 status, whether RK4's failure was
+    an artefact, recovery time, final ``err_x`` and drift, peak rotor thrust) and ``.png``."""
     from .. import plot
     from ..experiments.montecarlo import (
-        ATTITUDE,
         CONTROLLER_LABELS,
-        PEAK_ROTOR,
         markdown_table,
         monte_carlo_comparison,
+        paired_table,
+        tilt_table,
     )
 
     mc = monte_carlo_comparison(n, seed=seed, progress=None)
-    table = markdown_table(mc)
+    table = "\n\n".join([markdown_table(mc), paired_table(mc), tilt_table(mc)])
     md = out / "quadrotor_montecarlo.md"
     with writing(md, "table"):
         md.write_text(table + "\n")
     print(table)
-    by_angle = {f"{s}/{c}": mc.by_angle(s, c).tolist() for s, c in mc.results}
     js = out / "quadrotor_montecarlo.json"
-    text = json.dumps(
-        {
-            "n": mc.n,
-            "seed": mc.seed,
-            "settings": mc.settings,
-            "rows": [r.to_dict() for r in mc.rows],
-            "by_angle_bins_deg": [0, 30, 60, 90, 120, 150, 180],
-            "by_angle": by_angle,
-        },
-        indent=2,
-    )
     with writing(js, "summary"):
-        js.write_text(text)
-    per_run: dict[str, Any] = {}
-    for (scenario, name), res in mc.results.items():
-        key = f"{scenario}/{name}"
-        per_run[f"{key}/initial_angle"] = res.initial_distances[ATTITUDE]
-        per_run[f"{key}/status"] = res.status
-        per_run[f"{key}/t_recovered"] = res.t_converged
-        per_run[f"{key}/final_err_x"] = res.final_metrics["err_x"]
-        per_run[f"{key}/final_drift"] = res.final_metrics["drift"]
-        per_run[f"{key}/peak_rotor"] = res.peak_input_metrics[PEAK_ROTOR]
+        js.write_text(_monte_carlo_json(mc))
+    per_run = _monte_carlo_per_run(mc)
     npz = out / "quadrotor_montecarlo.npz"
     with writing(npz, "per-run file"):
         np.savez_compressed(npz, allow_pickle=False, **per_run)
@@ -264,6 +245,47 @@ def reproduce_quadrotor_monte_carlo(out: Path, *, n: int = 500, seed: int = 0) -
     png = out / "quadrotor_montecarlo.png"
     plot.save(fig, png)
     return [md, js, npz, png]
+
+
+def _monte_carlo_json(mc) -> str:
+    cells = list(mc.results)
+    names = list(dict.fromkeys(c for _, c in cells))
+    return json.dumps(
+        {
+            "n": mc.n,
+            "seed": mc.seed,
+            "settings": mc.settings,
+            "rows": [r.to_dict() for r in mc.rows],
+            "by_tilt": {f"{s}/{c}": mc.by_tilt(s, c).tolist() for s, c in cells},
+            "by_yaw": {f"{s}/{c}": mc.by_yaw(s, c).tolist() for s, c in cells},
+            "paired_against_lee": {
+                f"{s}/{c}": mc.paired(s, "lee", c)
+                for s, c in cells
+                if c != "lee" and "lee" in names
+            },
+        },
+        indent=2,
+    )
+
+
+def _monte_carlo_per_run(mc) -> dict[str, Any]:
+    from ..experiments.montecarlo import ATTITUDE, PEAK_ROTOR, tilt_and_yaw
+
+    per_run: dict[str, Any] = {}
+    for (scenario, name), res in mc.results.items():
+        key, o = f"{scenario}/{name}", mc.outcomes[(scenario, name)]
+        tilt, yaw = tilt_and_yaw(res.x0)
+        per_run[f"{key}/initial_angle"] = res.initial_distances[ATTITUDE]
+        per_run[f"{key}/initial_tilt_deg"] = tilt
+        per_run[f"{key}/initial_abs_yaw_deg"] = yaw
+        per_run[f"{key}/status"] = o.status
+        per_run[f"{key}/rk4_status"] = res.status
+        per_run[f"{key}/rk4_artefact"] = o.artefact
+        per_run[f"{key}/t_recovered"] = o.t_recovered
+        per_run[f"{key}/final_err_x"] = o.final_err_x
+        per_run[f"{key}/final_drift"] = res.final_metrics["drift"]
+        per_run[f"{key}/peak_rotor"] = res.peak_input_metrics[PEAK_ROTOR]
+    return per_run
 
 
 # -- attitude estimation ----------------------------------------------------------------------

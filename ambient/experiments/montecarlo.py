@@ -4,9 +4,23 @@ Every trajectory starts at rest at the origin (``x = v = 0``) with ``R(0)`` draw
 (Haar) on SO(3) and ``Omega(0)`` uniformly in a ball, and is asked to hover at the origin
 with ``b1_d = e1``. It runs through [``ambient.simulate_batch``][] (fixed-step RK4,
 ``dt = 0.005``, ``t`` in ``[0, 10]``, saved every 0.01 s). A trajectory has *recovered* when
-``|x - x_d| <= 0.02`` m from some save time to the end; that time is its recovery time. The
-peak rotor thrust is the largest commanded rotor thrust ``max_i (A^-1 u)_i`` over the save
-times (before any limits).
+its position error ``|x - x_d|`` (m), its geodesic attitude angle to ``R_d`` (rad) and its rate
+``|Omega|`` (rad/s) are all at or below 0.02 from some save time to the end; that time is its
+recovery time. The peak rotor thrust is the largest commanded rotor thrust ``max_i (A^-1 u)_i``
+over the save times (before any limits).
+
+**Fixed steps verified.** Every trajectory that does not recover on RK4 runs again on adaptive
+Tsit5 (``rtol = 1e-8``, ``atol = 1e-10``); one that recovers there was an artefact of the fixed
+step and counts as recovered (the ``rk4_artefacts`` column), and its status is the adaptive
+run's. A status ``max_steps`` on the adaptive run is an integrator failure, reported apart from
+the controller's failures (``not_converged``, ``diverged``, ``non_finite``).
+
+**Bins and pairs.** The initial tilt (the angle between the body axis ``R e3`` and ``e3``) is
+binned with edges ``TILT_BINS``, at which a Haar-uniform attitude falls in each of the five bins
+with probability 1/5 (``P(tilt <= t) = (1 - cos t) / 2``: 100 states a bin at ``n = 500``); the
+initial yaw (``atan2(R_21, R_11)``, uniform) apart, in ``YAW_BINS``. Controllers run from the same
+states, so they are compared pairwise: McNemar's exact test on the runs one recovers and the
+other does not, and the paired difference of the recovered fractions with its interval.
 
 Scenarios: ``nominal`` (plant = model, no limits, ``k_e = 1``); ``rotor_limits`` (plant rotors
 clipped to ``[0, f_max]``, thrust-to-weight 2); ``mismatch`` (plant mass and each principal
@@ -18,6 +32,7 @@ ambient designs stay those for ``k_e = 1``, since ``k_e = 0`` has no LQR).
 from __future__ import annotations
 
 import dataclasses
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -29,11 +44,12 @@ from .._batch.sweep import simulate_batch
 from .._core.controller import AbstractController
 from .._errors import ArgumentError, UnknownKeyError
 from .._simulation.solvers import RK4
+from .._simulation.status import Status
 from .._validate import positive_int, positive_number, random_key
 from ..manifolds.sampling import sample_ball, sample_rotations
 from ..quadrotor.design import hover_lqr, tracking_tvlqr
 from ..quadrotor.lee import LeeController
-from ..quadrotor.model import GRAVITY, LEE_INERTIA, LEE_MASS, Quadrotor, pack_state
+from ..quadrotor.model import GRAVITY, LAYOUT, LEE_INERTIA, LEE_MASS, Quadrotor, pack_state
 from ..quadrotor.reference import hover_reference
 from .lee_cases import TVLQR_HORIZON
 
@@ -41,6 +57,13 @@ T1 = 10.0
 DT = 0.005
 SAVE_TS = np.linspace(0.0, T1, 1001)
 THRESHOLD = 0.02
+#: The errors that must all stay at or below ``THRESHOLD`` (m, rad, rad/s) for a recovery.
+RECOVERED_ON = ("err_x", "angle_R", "err_Omega")
+#: Tilt bin edges (deg) of equal Haar probability, 1/5 each; yaw bins of ``|yaw|`` (deg).
+TILT_BINS = np.degrees(np.arccos(1.0 - 2.0 * np.arange(6) / 5.0))
+YAW_BINS = np.arange(0.0, 181.0, 45.0)
+#: Tolerances of the adaptive re-run of the trajectories RK4 does not recover.
+VERIFY_RTOL, VERIFY_ATOL = 1e-8, 1e-10
 RATE_RADIUS = 1.0
 #: Thrust-to-weight 2: each rotor gives at most half the hover weight.
 F_MAX = LEE_MASS * GRAVITY / 2
@@ -126,84 +149,200 @@ def median_interval(values, confidence: float = 0.95) -> tuple[float, float, flo
     return float(np.median(v)), float(v[max(lo - 1, 0)]), float(v[min(hi, n - 1)])
 
 
+#: Every status a run can end with, in the order of the table's columns.
+STATUSES = tuple(str(st) for st in Status if st is not Status.SUCCESS)
+
+
 @dataclasses.dataclass(frozen=True)
 class MonteCarloRow:
-    """One controller in one scenario. Fractions with 95% Wilson intervals; the recovery time
-    is over recovered trajectories, the peak thrust over those that did not diverge, both as
-    medians with 95% distribution-free intervals."""
+    """One controller in one scenario. ``recovered`` counts the RK4 recoveries and the
+    adaptive re-run's (``rk4_artefacts`` of them); ``statuses`` counts every final status
+    (``STATUSES``; they add up to ``n``), ``integrator_failures`` the ``max_steps`` among them.
+    Fractions with 95% Wilson intervals; the recovery time is over recovered trajectories, the
+    peak thrust and the final position offset (median ``|x - x_d|`` at ``t1``) over those that
+    did not diverge, as medians with 95% distribution-free intervals."""
 
     scenario: str
     controller: str
     n: int
     recovered: float
     recovered_ci: tuple[float, float]
-    diverged: float
+    rk4_artefacts: int
+    integrator_failures: int
+    statuses: dict[str, int]
     time_median: float
     time_ci: tuple[float, float]
     peak_median: float
     peak_ci: tuple[float, float]
+    offset_median: float
     negative_thrust: float  # fraction that commands some rotor thrust < 0
     drift_max: float  # largest final ||R^T R - I|| over trajectories that did not diverge
+
+    @property
+    def diverged(self) -> float:
+        """The fraction whose final status is ``diverged``."""
+        return self.statuses["diverged"] / self.n
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
 
 
-def summarize(scenario: str, controller: str, result: BatchResult) -> MonteCarloRow:
-    """The row of the table for one batch."""
+@dataclasses.dataclass(frozen=True)
+class Outcome:
+    """Per trajectory, after the adaptive re-run of RK4's failures: ``recovered`` (bool),
+    ``status`` (names), ``t_recovered`` (``nan`` if not), ``final_err_x``, and ``artefact``
+    (recovered only on the re-run)."""
+
+    recovered: np.ndarray
+    status: np.ndarray
+    t_recovered: np.ndarray
+    final_err_x: np.ndarray
+    artefact: np.ndarray
+
+
+def outcome(
+    rk4: BatchResult, rerun: BatchResult | None, rerun_rows: np.ndarray, *, offset: str = "err_x"
+) -> Outcome:
+    """Combine the RK4 batch with the adaptive re-run of its rows ``rerun_rows`` (``None``:
+    no re-run). ``offset``: the final metric kept as ``final_err_x``."""
+    recovered = np.asarray(rk4.converged).copy()
+    status = np.asarray(rk4.status).astype(object)
+    t_rec = np.asarray(rk4.t_converged, dtype=float).copy()
+    err = np.asarray(rk4.final_metrics[offset], dtype=float).copy()
+    artefact = np.zeros(len(rk4), dtype=bool)
+    if rerun is not None:
+        k = len(rerun_rows)
+        artefact[rerun_rows] = np.asarray(rerun.converged)[:k]
+        recovered[rerun_rows] = np.asarray(rerun.converged)[:k]
+        status[rerun_rows] = np.asarray(rerun.status)[:k]
+        t_rec[rerun_rows] = np.asarray(rerun.t_converged)[:k]
+        err[rerun_rows] = np.asarray(rerun.final_metrics[offset])[:k]
+    return Outcome(recovered, status.astype(str), t_rec, err, artefact)
+
+
+def summarize(scenario: str, controller: str, result: BatchResult, out: Outcome) -> MonteCarloRow:
+    """The row of the table for one batch (``result``, the RK4 run) and its ``outcome``."""
     n = len(result)
-    k = int(result.converged.sum())
-    alive = ~result.diverged
-    t_med, t_lo, t_hi = median_interval(result.t_converged[result.converged])
+    k = int(out.recovered.sum())
+    alive = out.status != "diverged"
+    t_med, t_lo, t_hi = median_interval(out.t_recovered[out.recovered])
     peak = result.peak_input_metrics[PEAK_ROTOR][alive]
     p_med, p_lo, p_hi = median_interval(peak)
     neg = result.peak_input_metrics["rotor_below_zero"]
     drift = result.final_metrics["drift"][alive]
+    statuses = {name: int(np.sum(out.status == name)) for name in STATUSES}
     return MonteCarloRow(
         scenario=scenario,
         controller=controller,
         n=n,
         recovered=k / n,
         recovered_ci=binomial_interval(k, n),
-        diverged=float(result.diverged.mean()),
+        rk4_artefacts=int(out.artefact.sum()),
+        integrator_failures=statuses["max_steps"],
+        statuses=statuses,
         time_median=t_med,
         time_ci=(t_lo, t_hi),
         peak_median=p_med,
         peak_ci=(p_lo, p_hi),
+        offset_median=median_interval(out.final_err_x[alive])[0],
         negative_thrust=float(np.mean(neg[alive] > 0)) if alive.any() else float("nan"),
         drift_max=float(drift.max()) if drift.size else float("nan"),
     )
 
 
-def recovered_by_angle(result: BatchResult, bins=ANGLE_BINS) -> np.ndarray:
-    """Per initial-angle bin (degrees, edges ``bins``): ``(n, recovered fraction, low,
-    high)``, shape ``(len(bins) - 1, 4)``."""
-    angle = np.degrees(result.initial_distances[ATTITUDE])
-    idx = np.clip(np.digitize(angle, bins) - 1, 0, len(bins) - 2)
+def recovered_in_bins(values, recovered, bins) -> np.ndarray:
+    """Per bin of ``values`` (edges ``bins``): ``(n, recovered fraction, low, high)``, shape
+    ``(len(bins) - 1, 4)``, with 95% Wilson intervals (``nan`` for an empty bin)."""
+    values, recovered = np.asarray(values), np.asarray(recovered, dtype=bool)
+    idx = np.clip(np.digitize(values, bins) - 1, 0, len(bins) - 2)
     out = np.full((len(bins) - 1, 4), np.nan)
     for b in range(len(bins) - 1):
         sel = idx == b
         m = int(sel.sum())
         out[b, 0] = m
         if m:
-            k = int(result.converged[sel].sum())
+            k = int(recovered[sel].sum())
             out[b, 1] = k / m
             out[b, 2:] = binomial_interval(k, m)
     return out
 
 
+def recovered_by_angle(result: BatchResult, bins=ANGLE_BINS) -> np.ndarray:
+    """Per initial-angle bin (degrees, edges ``bins``): ``(n, recovered fraction, low,
+    high)``, shape ``(len(bins) - 1, 4)``."""
+    angle = np.degrees(result.initial_distances[ATTITUDE])
+    return recovered_in_bins(angle, result.converged, bins)
+
+
+def tilt_and_yaw(x0s) -> tuple[np.ndarray, np.ndarray]:
+    """The initial tilt (angle from ``R e3`` to ``e3``) and ``|yaw|`` (``atan2(R_21, R_11)``)
+    in degrees, shapes ``(N,)``, of quadrotor states ``x0s`` (shape ``(N, 18)``)."""
+    R = unpack_state_batch(np.asarray(x0s))
+    tilt = np.degrees(np.arccos(np.clip(R[:, 2, 2], -1.0, 1.0)))
+    yaw = np.abs(np.degrees(np.arctan2(R[:, 1, 0], R[:, 0, 0])))
+    return tilt, yaw
+
+
+def unpack_state_batch(x0s: np.ndarray) -> np.ndarray:
+    """The attitudes ``R``, shape ``(N, 3, 3)``, of states of shape ``(N, 18)``."""
+    sl = LAYOUT.slice("R")
+    return x0s[:, sl].reshape(-1, 3, 3)
+
+
+def paired_comparison(a: np.ndarray, b: np.ndarray) -> dict:
+    """Two controllers' recoveries from the same states (bool arrays, shape ``(N,)``):
+    ``only_a``, ``only_b`` (the discordant pairs), McNemar's exact two-sided ``p_value``
+    (binomial on the discordant pairs), and the paired difference ``b - a`` of the recovered
+    fractions with its 95% Wald interval."""
+    from scipy import stats
+
+    a, b = np.asarray(a, dtype=bool), np.asarray(b, dtype=bool)
+    n = a.size
+    only_a, only_b = int(np.sum(a & ~b)), int(np.sum(b & ~a))
+    m = only_a + only_b
+    p = float(stats.binomtest(min(only_a, only_b), m, 0.5).pvalue) if m else 1.0
+    diff = (only_b - only_a) / n
+    se = np.sqrt(max(m - (only_b - only_a) ** 2 / n, 0.0)) / n
+    z = float(stats.norm.ppf(0.975))
+    return {"only_a": only_a, "only_b": only_b, "p_value": p, "difference": diff,
+            "difference_ci": (diff - z * se, diff + z * se)}  # fmt: skip
+
+
 @dataclasses.dataclass(frozen=True)
 class MonteCarloComparison:
-    """The batches, their table rows and the settings they ran with."""
+    """The batches, their outcomes after verification, the table rows and the settings."""
 
     results: dict[tuple[str, str], BatchResult]
+    outcomes: dict[tuple[str, str], Outcome]
     rows: list[MonteCarloRow]
     n: int
     seed: int
     settings: dict
 
     def by_angle(self, scenario: str, controller: str) -> np.ndarray:
-        return recovered_by_angle(self.results[(scenario, controller)])
+        """Recovered fraction per initial geodesic angle bin (``ANGLE_BINS``)."""
+        res = self.results[(scenario, controller)]
+        angle = np.degrees(res.initial_distances[ATTITUDE])
+        return recovered_in_bins(angle, self.outcomes[(scenario, controller)].recovered,
+                                 ANGLE_BINS)  # fmt: skip
+
+    def by_tilt(self, scenario: str, controller: str) -> np.ndarray:
+        """Recovered fraction per initial tilt bin (``TILT_BINS``)."""
+        tilt, _ = tilt_and_yaw(self.results[(scenario, controller)].x0)
+        return recovered_in_bins(tilt, self.outcomes[(scenario, controller)].recovered,
+                                 TILT_BINS)  # fmt: skip
+
+    def by_yaw(self, scenario: str, controller: str) -> np.ndarray:
+        """Recovered fraction per initial ``|yaw|`` bin (``YAW_BINS``)."""
+        _, yaw = tilt_and_yaw(self.results[(scenario, controller)].x0)
+        return recovered_in_bins(yaw, self.outcomes[(scenario, controller)].recovered,
+                                 YAW_BINS)  # fmt: skip
+
+    def paired(self, scenario: str, a: str, b: str) -> dict:
+        """[``paired_comparison``][ambient.experiments.paired_comparison] of controllers ``a``
+        and ``b`` in ``scenario``."""
+        return paired_comparison(self.outcomes[(scenario, a)].recovered,
+                                 self.outcomes[(scenario, b)].recovered)  # fmt: skip
 
 
 def monte_carlo_comparison(
@@ -216,6 +355,7 @@ def monte_carlo_comparison(
     dt: float = DT,
     save_points: int = 1001,
     rate_radius: float = RATE_RADIUS,
+    verify: bool = True,
     progress: bool | None = False,
 ) -> MonteCarloComparison:
     """Run every controller in every scenario from the same ``n`` initial states.
@@ -223,7 +363,8 @@ def monte_carlo_comparison(
     **Arguments:** ``n`` trajectories per batch; ``seed`` for the initial states (and
     ``seed + 1`` for the mismatched plants); ``scenarios`` and ``controllers``, subsets of
     ``SCENARIOS`` and ``CONTROLLERS``; ``t1``, ``dt`` and ``save_points``: RK4 on
-    ``[0, t1]`` with step ``dt``, saved at ``save_points`` equally spaced times.
+    ``[0, t1]`` with step ``dt``, saved at ``save_points`` equally spaced times; ``verify``:
+    re-run RK4's failures on adaptive Tsit5 (module docstring).
 
     **Returns:** a [``MonteCarloComparison``][ambient.experiments.MonteCarloComparison].
     """
@@ -231,34 +372,47 @@ def monte_carlo_comparison(
     x0s = sample_initial_states(seed, n, rate_radius=rate_radius)
     ts = np.linspace(0.0, float(t1), int(save_points))
     ctrls = hover_controllers(Quadrotor(), controllers)
-    results, rows = {}, []
+    chunk = max(1, -(-n // 2))
+    common: dict[str, Any] = {
+        "threshold": THRESHOLD,
+        "converge_on": list(RECOVERED_ON),
+        "chunk_size": chunk,
+        "progress": progress,
+    }
+    results, outcomes, rows = {}, {}, []
     for scenario in scenarios:
         plants = _plants(scenario, n, seed)
         for name in controllers:
-            res = simulate_batch(
-                plants,
-                ctrls[name],
-                x0s,
-                ts,
-                solver=RK4(),
-                dt=dt,
-                threshold=THRESHOLD,
-                converge_on=["err_x"],
-                chunk_size=max(1, -(-n // 2)),
-                progress=progress,
-            )
+            res = simulate_batch(plants, ctrls[name], x0s, ts, solver=RK4(), dt=dt, **common)
+            rows_failed = np.flatnonzero(~np.asarray(res.converged))
+            rerun = None
+            if verify and rows_failed.size:
+                # Padded to whole chunks of the first batch's size, so the adaptive program
+                # compiles once per controller whatever the number of failures.
+                rerun = simulate_batch(
+                    [plants[i] for i in rows_failed], ctrls[name], x0s[rows_failed], ts,
+                    rtol=VERIFY_RTOL, atol=VERIFY_ATOL, **common,
+                )  # fmt: skip
+            out = outcome(res, rerun, rows_failed)
             results[(scenario, name)] = res
-            rows.append(summarize(scenario, name, res))
+            outcomes[(scenario, name)] = out
+            rows.append(summarize(scenario, name, res, out))
     settings = {
         "t1": float(t1),
         "dt": float(dt),
         "save_points": int(save_points),
         "threshold": THRESHOLD,
+        "recovered_on": list(RECOVERED_ON),
+        "verified_on_adaptive": bool(verify),
+        "verify_rtol": VERIFY_RTOL,
+        "verify_atol": VERIFY_ATOL,
+        "tilt_bins_deg": TILT_BINS.tolist(),
+        "yaw_bins_deg": YAW_BINS.tolist(),
         "rate_radius": float(rate_radius),
         "f_max": F_MAX,
         "mismatch": MISMATCH,
     }
-    return MonteCarloComparison(results, rows, n, int(seed), settings)
+    return MonteCarloComparison(results, outcomes, rows, n, int(seed), settings)
 
 
 def _ci(lo: float, hi: float, fmt: str) -> str:
@@ -268,18 +422,59 @@ def _ci(lo: float, hi: float, fmt: str) -> str:
 
 
 def markdown_table(mc: MonteCarloComparison) -> str:
-    """The rows as a Markdown table (the README's); ``negative_thrust`` stays in the rows."""
+    """The rows as a Markdown table (the README's): one column per final status, which add up
+    to ``n``; ``negative_thrust`` stays in the rows."""
+    heads = " | ".join(STATUSES)
     lines = [
-        "| scenario | controller | recovered (95% CI) | diverged | median time to "
-        "\\|e_x\\| < 0.02, s (95% CI) | median peak rotor thrust, N (95% CI) "
-        "| max final \\|R^T R - I\\| |",
-        "|---|---|---|---:|---|---|---:|",
+        f"| scenario | controller | recovered (95% CI) | of which RK4 artefacts | {heads} "
+        "| median time to recover, s (95% CI) | median final \\|e_x\\|, m "
+        "| median peak rotor thrust, N (95% CI) | max final \\|R^T R - I\\| |",
+        "|---|---|---|---:|" + "---:|" * len(STATUSES) + "---|---:|---|---:|",
     ]
     for r in mc.rows:
         t = "-" if not np.isfinite(r.time_median) else f"{r.time_median:.2f}"
+        counts = " | ".join(str(r.statuses[k]) for k in STATUSES)
         lines.append(
             f"| {r.scenario} | {CONTROLLER_LABELS[r.controller]} | {r.recovered:.3f} "
-            f"{_ci(*r.recovered_ci, '.3f')} | {r.diverged:.3f} | {t} {_ci(*r.time_ci, '.2f')} "
+            f"{_ci(*r.recovered_ci, '.3f')} | {r.rk4_artefacts} | {counts} "
+            f"| {t} {_ci(*r.time_ci, '.2f')} | {r.offset_median:.1e} "
             f"| {r.peak_median:.0f} {_ci(*r.peak_ci, '.0f')} | {r.drift_max:.1e} |"
         )
+    return "\n".join(lines)
+
+
+def paired_table(mc: MonteCarloComparison, baseline: str = "lee") -> str:
+    """Each controller against ``baseline`` on the same states, per scenario, as a Markdown
+    table: the discordant pairs, McNemar's exact p-value and the paired difference."""
+    lines = [
+        f"| scenario | controller | recovered, {CONTROLLER_LABELS[baseline]} only "
+        "| recovered, controller only | McNemar p | difference (95% CI) |",
+        "|---|---|---:|---:|---:|---|",
+    ]
+    scenarios = list(dict.fromkeys(s for s, _ in mc.results))
+    names = list(dict.fromkeys(c for _, c in mc.results))
+    for scenario in scenarios:
+        for name in names:
+            if name == baseline or (scenario, baseline) not in mc.results:
+                continue
+            d = mc.paired(scenario, baseline, name)
+            lo, hi = d["difference_ci"]
+            lines.append(
+                f"| {scenario} | {CONTROLLER_LABELS[name]} | {d['only_a']} | {d['only_b']} "
+                f"| {d['p_value']:.2g} | {d['difference']:+.3f} [{lo:+.3f}, {hi:+.3f}] |"
+            )
+    return "\n".join(lines)
+
+
+def tilt_table(mc: MonteCarloComparison) -> str:
+    """Recovered fraction per initial tilt bin, per scenario and controller (Markdown)."""
+    edges = [f"{a:.0f}-{b:.0f}" for a, b in zip(TILT_BINS[:-1], TILT_BINS[1:], strict=True)]
+    lines = [
+        "| scenario | controller | " + " | ".join(f"tilt {e} deg" for e in edges) + " |",
+        "|---|---|" + "---|" * len(edges),
+    ]
+    for scenario, name in mc.results:
+        t = mc.by_tilt(scenario, name)
+        cells = " | ".join(f"{f:.2f} (n = {m:.0f})" for m, f in t[:, :2])
+        lines.append(f"| {scenario} | {CONTROLLER_LABELS[name]} | {cells} |")
     return "\n".join(lines)

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .montecarlo import ATTITUDE, PEAK_ROTOR
+from .montecarlo import PEAK_ROTOR, TILT_BINS, tilt_and_yaw
 
 
 def plot_drift_comparison(runs, *, dt: float | None = None):
@@ -55,28 +55,7 @@ def plot_quadrotor_case(comparison, *, title: str | None = None):
     runs = [("Lee", c.lee), ("ambient", c.ambient)]
     fig = plt.figure(figsize=(12, 10.5))
     grid = fig.add_gridspec(3, 2)
-    ax3d = fig.add_subplot(grid[0, 0], projection="3d")
-    # Lee's e3 points down: plot altitude -z so "up" is up.
-    for key, run in runs:
-        p = run.trajectory.state("x")
-        ok = np.all(np.isfinite(p), axis=1)
-        ax3d.plot(p[ok, 0], p[ok, 1], -p[ok, 2], color=_QUAD_COLORS[key], lw=1.0, label=run.label)
-    # Drawn last and on top, so the flown paths do not hide it; its start marked, so a hover
-    # (a single point) shows too.
-    ax3d.plot(c.x_d[:, 0], c.x_d[:, 1], -c.x_d[:, 2], "k--", lw=1.6, label="desired",
-              zorder=10)  # fmt: skip
-    ax3d.scatter([c.x_d[0, 0]], [c.x_d[0, 1]], [-c.x_d[0, 2]], color="k", marker="x", s=30)
-    ax3d.set_xlabel("$x_1$ (m)")
-    ax3d.set_ylabel("$x_2$ (m)")
-    ax3d.set_zlabel("$-x_3$ (m, up)")
-    # An axis along which nothing moves gets a 0.5 m span, not a 1e-16 one with offset ticks.
-    for get, set_ in ((ax3d.get_xlim, ax3d.set_xlim), (ax3d.get_ylim, ax3d.set_ylim),
-                      (ax3d.get_zlim, ax3d.set_zlim)):  # fmt: skip
-        lo, hi = get()
-        if hi - lo < 0.5:
-            mid = 0.5 * (lo + hi)
-            set_(mid - 0.25, mid + 0.25)
-    ax3d.legend(fontsize="x-small", loc="upper left")
+    _path_panel(fig.add_subplot(grid[0, 0], projection="3d"), c, runs)
     panels = [
         (fig.add_subplot(grid[0, 1]), "err_x", r"position error $|x - x_d|$ (m)", True),
         (fig.add_subplot(grid[1, 0]), "angle_R_deg",
@@ -119,6 +98,30 @@ def plot_quadrotor_case(comparison, *, title: str | None = None):
     return fig
 
 
+def _path_panel(ax3d, c, runs) -> None:
+    # Lee's e3 points down: plot altitude -z so "up" is up.
+    for key, run in runs:
+        p = run.trajectory.state("x")
+        ok = np.all(np.isfinite(p), axis=1)
+        ax3d.plot(p[ok, 0], p[ok, 1], -p[ok, 2], color=_QUAD_COLORS[key], lw=1.0, label=run.label)
+    # Drawn last and on top, so the flown paths do not hide it; its start marked, so a hover
+    # (a single point) shows too.
+    ax3d.plot(c.x_d[:, 0], c.x_d[:, 1], -c.x_d[:, 2], "k--", lw=1.6, label="desired",
+              zorder=10)  # fmt: skip
+    ax3d.scatter([c.x_d[0, 0]], [c.x_d[0, 1]], [-c.x_d[0, 2]], color="k", marker="x", s=30)
+    ax3d.set_xlabel("$x_1$ (m)")
+    ax3d.set_ylabel("$x_2$ (m)")
+    ax3d.set_zlabel("$-x_3$ (m, up)")
+    # An axis along which nothing moves gets a 0.5 m span, not a 1e-16 one with offset ticks.
+    for get, set_ in ((ax3d.get_xlim, ax3d.set_xlim), (ax3d.get_ylim, ax3d.set_ylim),
+                      (ax3d.get_zlim, ax3d.set_zlim)):  # fmt: skip
+        lo, hi = get()
+        if hi - lo < 0.5:
+            mid = 0.5 * (lo + hi)
+            set_(mid - 0.25, mid + 0.25)
+    ax3d.legend(fontsize="x-small", loc="upper left")
+
+
 def _plain_formatter():
     from matplotlib.ticker import ScalarFormatter
 
@@ -129,9 +132,10 @@ def _plain_formatter():
 
 def plot_quadrotor_monte_carlo(mc, *, labels=None, title: str | None = None):
     """The quadrotor Monte-Carlo comparison, one column per scenario: the fraction recovered
-    per initial-angle bin (with 95% Wilson intervals), the time to ``|e_x| < 0.02`` (recovered
-    runs) and the peak commanded rotor thrust (runs that did not diverge) against the initial
-    angle.
+    per initial-tilt bin (``TILT_BINS``, equal Haar probability, with 95% Wilson intervals), the
+    recovery time (recovered runs) and the peak commanded rotor thrust (runs that did not
+    diverge) against the initial tilt. Recovered and diverged are the outcomes after the
+    adaptive re-run of RK4's failures.
 
     **Arguments:** ``mc``, an [``ambient.experiments.MonteCarloComparison``][]; ``labels``,
     display names of the controllers. **Returns:** the ``Figure``.
@@ -148,34 +152,33 @@ def plot_quadrotor_monte_carlo(mc, *, labels=None, title: str | None = None):
     fig, axes = plt.subplots(
         3, len(scenarios), figsize=(3.6 * len(scenarios), 9.0), squeeze=False, sharex=True
     )
-    width = 30.0 / (len(controllers) + 1)
+    lo, hi = TILT_BINS[:-1], TILT_BINS[1:]
+    width = (hi - lo) / (len(controllers) + 1)
     for col, scenario in enumerate(scenarios):
         for j, name in enumerate(controllers):
-            res = mc.results[(scenario, name)]
-            table = mc.by_angle(scenario, name)
-            mids = (
-                15.0 + 30.0 * np.arange(table.shape[0]) + (j - (len(controllers) - 1) / 2) * width
-            )
+            res, out = mc.results[(scenario, name)], mc.outcomes[(scenario, name)]
+            table = mc.by_tilt(scenario, name)
+            mids = 0.5 * (lo + hi) + (j - (len(controllers) - 1) / 2) * width
             err = np.abs(table[:, 2:].T - table[:, 1])
             axes[0, col].bar(
                 mids, table[:, 1], width=width, yerr=err, color=colors[name], capsize=2,
                 label=labels.get(name, name),
             )  # fmt: skip
-            angle = np.degrees(np.asarray(res.initial_distances[ATTITUDE]))
-            ok = res.converged
+            tilt, _ = tilt_and_yaw(res.x0)
+            ok = out.recovered
             style = dict(ls="", marker=markers[name], ms=2.5, mfc="none", color=colors[name])
-            axes[1, col].plot(angle[ok], res.t_converged[ok], **style)
+            axes[1, col].plot(tilt[ok], out.t_recovered[ok], **style)
             peak = np.asarray(res.peak_input_metrics[PEAK_ROTOR])
             # Diverged runs are left out: their peak is wherever the blow-up was caught.
-            fin = np.isfinite(peak) & (peak > 0) & ~res.diverged
-            axes[2, col].semilogy(angle[fin], peak[fin], **style)
+            fin = np.isfinite(peak) & (peak > 0) & (out.status != "diverged")
+            axes[2, col].semilogy(tilt[fin], peak[fin], **style)
         axes[0, col].set_title(scenario, fontsize="medium")
         axes[0, col].set_ylim(0, 1.05)
         for ax in axes[:, col]:
             ax.grid(True, which="both", alpha=0.3)
-        axes[2, col].set_xlabel("initial attitude angle (deg)")
+        axes[2, col].set_xlabel("initial tilt (deg)")
     axes[0, 0].set_ylabel("fraction recovered")
-    axes[1, 0].set_ylabel(r"time to $|e_x| < 0.02$ (s)")
+    axes[1, 0].set_ylabel("time to recover (s)")
     axes[2, 0].set_ylabel("peak rotor thrust (N)")
     axes[0, 0].legend(fontsize="x-small")
     if title:

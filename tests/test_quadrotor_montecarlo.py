@@ -1,0 +1,86 @@
+"""The quadrotor Monte-Carlo's bookkeeping (issue 20.1), against independent references: tilt
+bins of equal Haar probability (SciPy's uniform rotations), tilt and yaw of known rotations,
+McNemar's exact test by hand, and how an adaptive re-run's outcome replaces RK4's."""
+
+from __future__ import annotations
+
+import math
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+import ambient
+from ambient.experiments import montecarlo as M
+from ambient.quadrotor import pack_state
+
+
+def _states(Rs) -> np.ndarray:
+    z = jnp.zeros(3)
+    return np.stack([np.asarray(pack_state(z, z, jnp.asarray(R), z)) for R in Rs])
+
+
+def test_tilt_bins_hold_a_fifth_of_uniform_attitudes_each():
+    Rs = Rotation.random(20_000, random_state=3).as_matrix()
+    tilt = np.degrees(np.arccos(np.clip(Rs[:, 2, 2], -1, 1)))
+    counts = np.histogram(tilt, bins=M.TILT_BINS)[0] / len(tilt)
+    np.testing.assert_allclose(counts, 0.2, atol=0.012)  # 4 sigma at n = 20,000
+    assert M.TILT_BINS[0] == 0.0 and M.TILT_BINS[-1] == pytest.approx(180.0)
+    # At the default n = 500, the expected count is 100 a bin, and 50 is 5.6 sigma below it.
+    assert 500 * 0.2 - 5 * math.sqrt(500 * 0.2 * 0.8) > 50
+
+
+def test_tilt_and_yaw_of_known_rotations():
+    cases = [(0.0, 0.0), (30.0, 40.0), (100.0, -120.0), (170.0, 179.0)]
+    Rs = [Rotation.from_euler("ZX", [yaw, tilt], degrees=True).as_matrix() for tilt, yaw in cases]
+    tilt, yaw = M.tilt_and_yaw(_states(Rs))
+    np.testing.assert_allclose(tilt, [c[0] for c in cases], atol=1e-9)
+    np.testing.assert_allclose(yaw, [abs(c[1]) for c in cases], atol=1e-9)
+
+
+def test_paired_comparison_is_mcnemars_exact_test():
+    a = np.array([1, 1, 1, 0, 0, 1, 1, 0, 1, 1] * 3, dtype=bool)
+    b = np.array([1, 0, 1, 1, 1, 1, 1, 1, 1, 1] * 3, dtype=bool)
+    d = M.paired_comparison(a, b)
+    only_a, only_b = 3, 9  # per block of ten: a alone at index 1, b alone at 3, 4 and 7
+    assert (d["only_a"], d["only_b"]) == (only_a, only_b)
+    m = only_a + only_b
+    p = min(1.0, 2 * sum(math.comb(m, k) for k in range(min(only_a, only_b) + 1)) / 2**m)
+    assert d["p_value"] == pytest.approx(p, rel=1e-12)
+    assert d["difference"] == pytest.approx((b.mean() - a.mean()), abs=1e-15)
+    lo, hi = d["difference_ci"]
+    assert lo < d["difference"] < hi
+    same = M.paired_comparison(a, a)
+    assert same["p_value"] == 1.0 and same["difference"] == 0.0
+
+
+@pytest.fixture(scope="module")
+def batches():
+    # The paper's PD loop (rigid body) stands in for any model: RK4 with a strict threshold,
+    # and a "re-run" of rows 1 and 3 with a loose one, so those two recover there.
+    rb = ambient.rigid_body
+    system = rb.RigidBody(k_e=1.0)
+    ctrl = rb.PDStabilizer(jnp.diag(jnp.array([-1.0, -1.0, 1.0])), K_P=4.0, K_D=2.0)
+    x0s = rb.sample_states(0, 4, rate_radius=1.0)
+    ts = np.linspace(0.0, 2.0, 21)
+    kw = dict(solver=ambient.RK4(), dt=0.01, progress=False)
+    strict = ambient.simulate_batch(system, ctrl, x0s, ts, threshold=1e-12, **kw)
+    loose = ambient.simulate_batch(system, ctrl, x0s[[1, 3]], ts, threshold=10.0, **kw)
+    return strict, loose
+
+
+def test_an_adaptive_rerun_replaces_only_its_rows(batches):
+    strict, loose = batches
+    assert not strict.converged.any() and loose.converged.all()
+    rows = np.array([1, 3])
+    out = M.outcome(strict, loose, rows, offset="err_R")
+    np.testing.assert_array_equal(out.recovered, [False, True, False, True])
+    np.testing.assert_array_equal(out.artefact, [False, True, False, True])
+    np.testing.assert_array_equal(out.status[[0, 2]], np.asarray(strict.status)[[0, 2]])
+    np.testing.assert_array_equal(out.status[rows], loose.status)
+    np.testing.assert_array_equal(out.t_recovered[rows], loose.t_converged)
+    np.testing.assert_array_equal(out.final_err_x[[0, 2]], strict.final_metrics["err_R"][[0, 2]])
+    none = M.outcome(strict, None, np.array([], dtype=int), offset="err_R")
+    np.testing.assert_array_equal(none.recovered, strict.converged)
+    assert not none.artefact.any()
