@@ -52,6 +52,8 @@ from ._design.linear_system import LinearSystem as LinearSystem
 from ._design.linearize import TrajectoryLinearization as TrajectoryLinearization
 from ._design.linearize import linearize as linearize
 from ._design.linearize import linearize_along as linearize_along
+from ._design.lqi import IntegralStateFeedback as IntegralStateFeedback
+from ._design.lqi import lqi as lqi
 from ._design.lqr import lqr as lqr
 from ._design.lqr_grad import lqr_gain as lqr_gain
 from ._design.lqr_grad import riccati as riccati

@@ -1,4 +1,5 @@
-"""Monte-Carlo comparison of Lee's controller, ambient LQR and ambient TV-LQR at hover.
+"""Monte-Carlo comparison of Lee's controller, ambient LQR, ambient TV-LQR and ambient LQI
+(LQR with integral action on the position) at hover.
 
 Every trajectory starts at rest at the origin (``x = v = 0``) with ``R(0)`` drawn uniformly
 (Haar) on SO(3) and ``Omega(0)`` uniformly in a ball, and is asked to hover at the origin
@@ -47,7 +48,7 @@ from .._simulation.solvers import RK4
 from .._simulation.status import Status
 from .._validate import positive_int, positive_number, random_key
 from ..manifolds.sampling import sample_ball, sample_rotations
-from ..quadrotor.design import hover_lqr, tracking_tvlqr
+from ..quadrotor.design import hover_lqi, hover_lqr, tracking_tvlqr
 from ..quadrotor.lee import LeeController
 from ..quadrotor.model import GRAVITY, LAYOUT, LEE_INERTIA, LEE_MASS, Quadrotor, pack_state
 from ..quadrotor.reference import hover_reference
@@ -69,8 +70,9 @@ RATE_RADIUS = 1.0
 F_MAX = LEE_MASS * GRAVITY / 2
 MISMATCH = 0.2
 ANGLE_BINS = np.arange(0.0, 181.0, 30.0)
-CONTROLLERS = ("lee", "lqr", "tvlqr")
-CONTROLLER_LABELS = {"lee": "Lee", "lqr": "ambient LQR", "tvlqr": "ambient TV-LQR"}
+CONTROLLERS = ("lee", "lqr", "tvlqr", "lqi")
+CONTROLLER_LABELS = {"lee": "Lee", "lqr": "ambient LQR", "tvlqr": "ambient TV-LQR",
+                     "lqi": "ambient LQI"}  # fmt: skip
 SCENARIOS = ("nominal", "rotor_limits", "mismatch", "k_e=0")
 #: The layout component whose initial distance is the initial attitude angle, and the input
 #: metric whose peak is the peak commanded rotor thrust (both the quadrotor's).
@@ -102,8 +104,9 @@ def sample_mismatched_plants(key, n: int, spread: float = MISMATCH, **kwargs) ->
 
 
 def hover_controllers(model: Quadrotor, names=CONTROLLERS) -> dict:
-    """Lee's controller (Lee's gains), ambient LQR at hover and ambient TV-LQR along the
-    hover's flat reference (horizon 12 s), all designed on ``model``, hovering at the origin."""
+    """Lee's controller (Lee's gains), ambient LQR at hover, ambient TV-LQR along the
+    hover's flat reference (horizon 12 s) and ambient LQI at hover, all designed on ``model``,
+    hovering at the origin."""
     ref = hover_reference(model)
     out: dict[str, AbstractController] = {}
     for name in names:
@@ -113,6 +116,8 @@ def hover_controllers(model: Quadrotor, names=CONTROLLERS) -> dict:
             out[name] = hover_lqr(model)[0]
         elif name == "tvlqr":
             out[name] = tracking_tvlqr(model, ref, (0.0, TVLQR_HORIZON))
+        elif name == "lqi":
+            out[name] = hover_lqi(model)[0]
         else:
             raise UnknownKeyError(f"Unknown controller {name!r}; choose from {list(CONTROLLERS)}.")
     return out

@@ -27,10 +27,11 @@ from .._design.checks import weight_matrix
 from .._design.feedback import StateFeedback, TimeVaryingStateFeedback
 from .._design.linear_system import LinearSystem
 from .._design.linearize import linearize
+from .._design.lqi import IntegralStateFeedback, lqi
 from .._design.lqr import lqr
 from .._design.tvlqr import tvlqr
 from .._validate import positive_number
-from .model import Quadrotor, hover_state
+from .model import LAYOUT, Quadrotor, hover_state
 from .reference import FlatReference
 
 
@@ -134,6 +135,41 @@ def hover_lqr(
     Q0, R0 = default_weights(quadrotor)
     K = lqr(lin, Q0 if Q is None else Q, R0 if R is None else R)
     return StateFeedback(K, lin.x0, lin.u0), lin
+
+
+def hover_lqi(
+    quadrotor: Quadrotor,
+    Q=None,
+    R=None,
+    Q_i=None,
+    *,
+    position=(0.0, 0.0, 0.0),
+    yaw: float = 0.0,
+) -> tuple[IntegralStateFeedback, LinearSystem]:
+    """Ambient LQR with integral action on the position at hover ([``ambient.lqi``][]):
+    ``u = (m g, 0) - K (x - x_hover) - K_i z``, ``dz/dt = x - x_d``. A mass or inertia the
+    design does not know leaves no steady-state position offset, where
+    [``hover_lqr``][ambient.quadrotor.hover_lqr]'s does.
+
+    **Arguments:** as ``hover_lqr``; ``Q_i`` ``(3, 3)``, the integral's weight (default
+    ``I / (5 tau p)^2``, with ``p`` the position excursion and ``tau`` the
+    [``vehicle_time_scale``][ambient.quadrotor.vehicle_time_scale] of
+    [``default_weights``][ambient.quadrotor.default_weights]: an integral excursion of the
+    position's over five time scales).
+
+    **Returns:** ``(controller, linearization)``.
+
+    **Raises:** as ``hover_lqr``.
+    """
+    lin = hover_linearization(quadrotor, position, yaw)
+    Q0, R0 = default_weights(quadrotor)
+    if Q_i is None:
+        excursion = 5.0 * vehicle_time_scale(quadrotor) * (2.0 * float(quadrotor.arm) / 3.0)
+        Q_i = np.eye(3) / excursion**2
+    C = np.zeros((3, LAYOUT.size))
+    C[:, LAYOUT.slice("x")] = np.eye(3)
+    K, K_i = lqi(lin, C, Q0 if Q is None else Q, R0 if R is None else R, Q_i)
+    return IntegralStateFeedback(K, K_i, C, lin.x0, lin.u0), lin
 
 
 def tracking_tvlqr(
