@@ -221,7 +221,7 @@ def _blame_non_finite_steps(code, ts, ys, t_bad):
     controller's output, mostly), even when no saved state shows it. Any other code is
     returned as it is."""
     finite = jnp.all(jnp.isfinite(ys), axis=1)
-    k = jnp.argmin(jnp.append(finite, False)) - 1  # the last finite save (ys[0] = y0 is)
+    k = jnp.argmin(jnp.append(finite, False)) - 1  # the last finite save; -1: none
     t_k = ts[jnp.maximum(k, 0)]
     return jnp.where((code == MAX_STEPS) & (t_bad >= t_k), NON_FINITE, code)
 
