@@ -21,6 +21,7 @@ cli_main = importlib.import_module("ambient.cli.main")
 # One short closed loop of the paper's Fig. 1 set-up (the README's example, 1 s).
 CLOSED_LOOP = """
 import jax.numpy as jnp
+import numpy as np
 import ambient
 
 rb = ambient.rigid_body
