@@ -43,7 +43,7 @@ def test_reproduce_writes_the_table_the_issue_asks_for(written):
         want += ["ahrs_mahony", "ahrs_ekf"]
     assert list(rows) == want
     for name, r in rows.items():
-        filt = name in ("ambient_ekf", "mekf")
+        filt = name in ("ambient_ekf", "mekf", "ahrs_ekf")
         assert (r["nees_mean"] != "") == filt, name  # empty where it does not apply
         assert 0 < float(r["rmse_after_10s_deg"]) < 20, (name, r)
         assert 0 <= float(r["converged_from_179_deg"]) <= 1 and float(r["us_per_update"]) > 0
@@ -83,3 +83,39 @@ def test_ahrs_adapters_get_the_frames_right():
         err = Rotation.from_matrix(np.einsum("kji,kjl->kil", R, sc.R)).magnitude()
         # From the truth without noise a wrong frame would turn the estimate by tens of degrees.
         assert np.rad2deg(err).max() < tol, (fn.__name__, np.rad2deg(err).max())
+
+
+def test_ahrs_ekf_covariance_is_read_from_its_own_steps():
+    pytest.importorskip("ahrs")
+    from ambient.interop.ahrs import ahrs_ekf
+
+    sc = jax.tree_util.tree_map(np.asarray, est.benchmark(jax.random.PRNGKey(1), duration=3.0))
+    sensors = est.benchmark_sensors()
+    R_batch = ahrs_ekf(sc.data, sensors, sc.R0_hat, sc.P0)
+    R_steps, P = ahrs_ekf(sc.data, sensors, sc.R0_hat, sc.P0, covariance=True)
+    # Stepping its update ourselves is its batch constructor's loop, bit for bit.
+    np.testing.assert_array_equal(R_steps, R_batch)
+    assert P.shape == (len(sc.ts), 3, 3)
+    np.testing.assert_allclose(P[0], sc.P0, rtol=1e-9, atol=1e-15)  # P0 there and back
+    np.testing.assert_allclose(P, np.transpose(P, (0, 2, 1)), atol=1e-15)
+    assert np.linalg.eigvalsh(P[1:]).min() > 0 and np.trace(P[-1]) < np.trace(P[0])
+
+
+def test_quaternion_jacobian_is_the_body_frame_derivative():
+    # Central differences of SciPy's quaternion of R exp(theta), scalar first, sign aligned.
+    R = Rotation.from_rotvec([0.4, -1.1, 0.7])
+    x, y, z, w = R.as_quat()
+    q = np.array([w, x, y, z])
+
+    def quat(th):
+        x, y, z, w = (R * Rotation.from_rotvec(th)).as_quat()
+        p = np.array([w, x, y, z])
+        return p if p @ q > 0 else -p
+
+    from ambient.interop.ahrs import quaternion_jacobian
+
+    h = 1e-6
+    fd = np.stack([(quat(h * e) - quat(-h * e)) / (2 * h) for e in np.eye(3)], axis=1)
+    J = quaternion_jacobian(q)
+    np.testing.assert_allclose(J, fd, atol=1e-9)
+    np.testing.assert_allclose(J.T @ J, np.eye(3) / 4, atol=1e-14)

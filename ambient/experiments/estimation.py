@@ -205,22 +205,30 @@ def _ahrs_available() -> bool:
 def ahrs_runs(which: str, make_scenario, n: int, *, seed: int = 0) -> dict[str, np.ndarray]:
     """``n`` runs of an ``ahrs`` filter (``"ahrs_mahony"`` or ``"ahrs_ekf"``) on
     ``make_scenario`` with the study's keys: per-run ``rmse``, ``rmse10``, ``final``, ``t_conv``,
-    the per-time ``rms_err`` and ``us_per_step`` (its Python loop)."""
+    the per-time ``rms_err``, ``us_per_step`` (its Python loop) and, for ``ahrs_ekf``, the
+    per-time ``mean_nees`` and ``rms_sigma`` from its covariance mapped to the body-frame angle
+    (``None`` for ``ahrs_mahony``)."""
+    from scipy.spatial.transform import Rotation
+
     from ..interop.ahrs import ahrs_ekf, ahrs_mahony
 
-    fn = ahrs_mahony if which == "ahrs_mahony" else ahrs_ekf
     keys = jax.random.split(jax.random.PRNGKey(seed), n)
     sensors = benchmark_sensors()
-    err_all, elapsed, steps = [], 0.0, 0
+    err_all, nees_all, sigma_all, elapsed, steps = [], [], [], 0.0, 0
     for k in keys:
         sc = jax.tree_util.tree_map(np.asarray, make_scenario(k))
         t0 = time.perf_counter()
-        R_hat = fn(sc.data, sensors, sc.R0_hat)
+        if which == "ahrs_mahony":
+            R_hat = ahrs_mahony(sc.data, sensors, sc.R0_hat)
+        else:
+            R_hat, P = ahrs_ekf(sc.data, sensors, sc.R0_hat, sc.P0, covariance=True)
         elapsed += time.perf_counter() - t0
         steps += sc.data.num_steps
-        rel = np.einsum("kji,kjl->kil", R_hat, sc.R)
-        cos = np.clip((np.trace(rel, axis1=1, axis2=2) - 1) / 2, -1, 1)
-        err_all.append(np.arccos(cos))
+        th = Rotation.from_matrix(np.einsum("kji,kjl->kil", R_hat, sc.R)).as_rotvec()
+        err_all.append(np.linalg.norm(th, axis=1))
+        if which == "ahrs_ekf":
+            nees_all.append(np.einsum("ki,ki->k", th, np.linalg.solve(P, th[..., None])[..., 0]))
+            sigma_all.append(np.sqrt(np.trace(P, axis1=1, axis2=2)))
     err = np.array(err_all)
     dt = float(sc.ts[1] - sc.ts[0])
     k10 = int(round(TRANSIENT / dt))
@@ -233,6 +241,8 @@ def ahrs_runs(which: str, make_scenario, n: int, *, seed: int = 0) -> dict[str, 
         "t_conv": np.where(above[:, -1], np.inf, (last + 1) * dt),
         "rms_err": np.sqrt(np.mean(err**2, axis=0)),
         "us_per_step": 1e6 * elapsed / steps,
+        "mean_nees": np.mean(nees_all, axis=0) if nees_all else None,
+        "rms_sigma": np.sqrt(np.mean(np.square(sigma_all), axis=0)) if sigma_all else None,
     }
 
 
@@ -316,16 +326,24 @@ def _estimator_entry(name, est, est_b, fns, sizes, seed: int, chunk: int, single
 def _ahrs_entry(name, fns, n_ahrs: int, seed: int, ts):
     b = ahrs_runs(name, fns["bench"], n_ahrs, seed=seed)
     c = ahrs_runs(name, fns["large"][179.0, True], n_ahrs, seed=seed + 2)
+    k10 = int(round(TRANSIENT / float(ts[1] - ts[0])))
+    nees = None if b["mean_nees"] is None else b["mean_nees"][k10:]
+    band = nees_band(n_ahrs)
     row = {
         "estimator": name,
         "rmse_deg": _rms_deg(b["rmse"]),
         "rmse_after_10s_deg": _rms_deg(b["rmse10"]),
-        "nees_mean": None,
+        "nees_mean": None if nees is None else float(np.mean(nees)),
         "converged_from_179_deg": float(np.mean(c["final"] < CONVERGED_DEG * DEG)),
         "us_per_update": b["us_per_step"],
     }
-    entry = {"n": n_ahrs, "t_conv_179_median_s": _quantile(c["t_conv"], 50)}
-    return row, entry, {"ts": ts, "rms_err": b["rms_err"], "rms_sigma": None}
+    entry: dict[str, Any] = {"n": n_ahrs, "t_conv_179_median_s": _quantile(c["t_conv"], 50)}
+    if nees is not None:
+        entry["nees_band_95"] = band
+        entry["nees_fraction_of_times_in_band_after_10s"] = float(
+            np.mean((nees > band[0]) & (nees < band[1]))
+        )
+    return row, entry, {"ts": ts, "rms_err": b["rms_err"], "rms_sigma": b["rms_sigma"]}
 
 
 def estimation_study(

@@ -22,7 +22,8 @@ run at a time on NumPy arrays.
   no frame turn either. Its ``noises`` are variances: the gyro's ``gyro_std^2`` (rad/s)^2 and,
   because it normalises the samples, ``(direction_std_i / |a_i|)^2``. Its covariance is
   the 4x4 covariance of the quaternion's entries: ``P0`` in the body-frame angle maps to it
-  through ``dq/dtheta = q (x) (0, theta/2)``.
+  through ``J = dq/dtheta``, ``q (x) (0, theta/2)``, and back through ``theta = 4 J^T dq``
+  (``ahrs_ekf(..., covariance=True)``), which gives its NEES.
 - Both are run through their batch constructors (``gyr=, acc=, mag=, q0=``), which step
   ``Q[t]`` from ``Q[t-1]`` with ``gyr[t]`` and then correct with ``acc[t]``, ``mag[t]``;
   ambient passes the gyro stream shifted by one sample, so ``omega_m[t-1]`` meets ``y[t]`` as
@@ -107,10 +108,26 @@ def ahrs_mahony(
     return np.einsum("ij,kjl->kil", W_MAHONY.T, np.array([_mat(q) for q in f.Q]))
 
 
-def ahrs_ekf(data: SensorData, sensors: SensorModel, R0_hat, P0=None) -> np.ndarray:
+def quaternion_jacobian(q) -> np.ndarray:
+    """``dq/dtheta`` at ``theta = 0`` of ``q (x) (1, theta / 2)`` (Hamilton product, scalar
+    first): the body-frame angle ``R exp(theta)`` in the quaternion ``q`` of ``R``, shape
+    ``(4, 3)``. For a unit ``q``, ``J^T J = I / 4``, so ``theta = 4 J^T dq``."""
+    w, v = q[0], q[1:]
+    skew = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+    return 0.5 * np.vstack([-v[None, :], w * np.eye(3) + skew])
+
+
+def ahrs_ekf(data: SensorData, sensors: SensorModel, R0_hat, P0=None, *, covariance: bool = False):
     """``ahrs.filters.EKF`` (MARG, ``frame="ENU"``) on ``data``: the attitude estimates in
     ambient's frame, shape ``(N+1, 3, 3)``. ``P0`` (default ``(10 deg)^2 I``, body-frame
     angle) is mapped to the quaternion covariance it keeps.
+
+    With ``covariance=True`` the filter is stepped through its own ``update``, exactly as its
+    batch constructor steps it, and its 4x4 quaternion covariance is read after each step and
+    mapped to the body-frame angle, ``P_theta = 16 J^T P J``
+    (``quaternion_jacobian`` at its estimate; the
+    radial direction, which its normalisation removes, drops out). **Returns** then
+    ``(R_hat, P_theta)``, shapes ``(N+1, 3, 3)`` each.
     """
     ahrs = _ahrs()
     gyro, ys, R0, P0 = _inputs(data, sensors, R0_hat, P0)
@@ -119,19 +136,24 @@ def ahrs_ekf(data: SensorData, sensors: SensorModel, R0_hat, P0=None) -> np.ndar
     norms = np.linalg.norm(refs, axis=1)
     var = (np.asarray(sensors.direction_std) / norms) ** 2
     q = _quat(R0)
-    w, v = q[0], q[1:]
-    J = 0.5 * np.vstack([-v[None, :], w * np.eye(3) + np.array(
-        [[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]]
-    )])  # fmt: skip
-    f = ahrs.filters.EKF(
-        gyr=_previous(gyro),
-        acc=ys[:, 0],
-        mag=ys[:, 1],
-        q0=q,
+    J = quaternion_jacobian(q)
+    options = dict(
         frequency=1.0 / sensors.dt,
         frame="ENU",
         magnetic_ref=refs[1] / norms[1],
         noises=[sensors.gyro_std**2, var[0], var[1]],
         P=J @ P0 @ J.T + 1e-12 * np.eye(4),
     )
-    return np.array([_mat(q) for q in f.Q])
+    gyr, acc, mag = _previous(gyro), ys[:, 0], ys[:, 1]
+    if not covariance:
+        f = ahrs.filters.EKF(gyr=gyr, acc=acc, mag=mag, q0=q, **options)
+        return np.array([_mat(q) for q in f.Q])
+    # Constructed on the first sample only (it computes nothing more, and knows it is MARG).
+    f = ahrs.filters.EKF(gyr=gyr[:1], acc=acc[:1], mag=mag[:1], q0=q, **options)
+    Q, Ps = [q / np.linalg.norm(q)], [f.P.copy()]
+    for t in range(1, len(gyr)):  # the batch constructor's loop
+        Q.append(f.update(Q[-1], gyr[t], acc[t], mag[t]))
+        Ps.append(f.P.copy())
+    Js = np.array([quaternion_jacobian(q) for q in Q])
+    P_theta = 16 * np.einsum("kia,kij,kjb->kab", Js, np.array(Ps), Js)
+    return np.array([_mat(q) for q in Q]), P_theta
