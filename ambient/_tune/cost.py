@@ -134,6 +134,13 @@ class MonteCarloCost(eqx.Module):
     - ``checkpoints``: states per trajectory that the backward pass keeps
       (``diffrax.RecursiveCheckpointAdjoint``); memory grows with it, the recomputation
       shrinks. Default 32 (``min`` with the number of steps); ``None``: ``log(n_steps)``.
+    - ``failure_cost``: ``None`` (default): a failed trajectory costs ``nan``, and so does the
+      mean. A finite number ``>= 0``: a trajectory whose status is not ``"success"`` (or whose
+      cost is not finite) costs this penalty instead, with zero gradient, so one failure
+      neither turns the mean into ``nan`` nor its gradient; the failures are counted by
+      [``failures``][ambient.MonteCarloCost.failures] and named by
+      [``status``][ambient.MonteCarloCost.status]. Each call then runs the sample once more,
+      forward only, to find the failures before differentiating the rest.
 
     **Raises:** [``ShapeError``][ambient.ShapeError], [``NonFiniteError``][ambient.NonFiniteError],
     [``ArgumentError``][ambient.ArgumentError], [``ArgumentTypeError``][ambient.ArgumentTypeError]
@@ -150,6 +157,7 @@ class MonteCarloCost(eqx.Module):
     max_steps: int = eqx.field(static=True)
     control_weight: float = eqx.field(static=True)
     checkpoints: int | None = eqx.field(static=True)
+    failure_cost: float | None = eqx.field(static=True)
     options: SolveOptions = eqx.field(static=True)
     running_cost: RunningCost | None
 
@@ -163,6 +171,7 @@ class MonteCarloCost(eqx.Module):
         control_weight: float = 0.1,
         chunk_size: int | None = None,
         checkpoints: int | None = 32,
+        failure_cost: float | None = None,
         **solve_options,
     ):
         opts = SolveOptions.collect(options, solve_options, solver=RK4())
@@ -196,6 +205,10 @@ class MonteCarloCost(eqx.Module):
         if checkpoints is not None:
             checkpoints = min(positive_int("checkpoints", checkpoints), self.max_steps)
         self.checkpoints = checkpoints
+        self.failure_cost = positive_number(
+            "failure_cost", failure_cost, allow_zero=True, allow_none=True,
+            what="a finite penalty >= 0 for a failed trajectory, or None (a failure costs nan)",
+        )  # fmt: skip
         self.running_cost = running_cost
 
     @property
@@ -229,7 +242,8 @@ class MonteCarloCost(eqx.Module):
                              name=lambda i: f"x0s[{i}]", row=lambda i: system)  # fmt: skip
 
     def per_trajectory(self, system: AbstractSystem, controller: AbstractController):
-        """Every trajectory's cost, shape ``(N,)`` (``nan`` for a failed one)."""
+        """Every trajectory's cost, shape ``(N,)`` (``nan`` for a failed one, or
+        ``failure_cost`` when that is set)."""
         _check_if_concrete(self, system, controller)
         costs = _chunk_costs(self, system, controller)[0]
         return costs.reshape(-1)[self._real()]
@@ -243,8 +257,14 @@ class MonteCarloCost(eqx.Module):
             self._real()
         ]
 
+    def failures(self, system: AbstractSystem, controller: AbstractController) -> int:
+        """How many trajectories did not end in ``"success"`` (those that cost
+        ``failure_cost``, or ``nan`` without it)."""
+        return int(np.count_nonzero(self.status(system, controller) != "success"))
+
     def __call__(self, system: AbstractSystem, controller: AbstractController) -> jax.Array:
-        """The mean cost over the sample, a JAX scalar (``nan`` if any trajectory failed)."""
+        """The mean cost over the sample, a JAX scalar (``nan`` if any trajectory failed and
+        ``failure_cost`` is ``None``)."""
         _check_if_concrete(self, system, controller)
         return jnp.sum(_chunk_costs(self, system, controller)[0] * self.weights)
 
@@ -289,9 +309,26 @@ def _chunk_costs(cost: MonteCarloCost, system, controller):
     if ell is None:
         ell = QuadraticMetricCost(system, cost.control_weight)
 
-    def one(x0):
-        return _cost_and_status(system, controller, x0, cost.ts, cost.solver, cost.dt0,
+    def run(modules, x0):
+        return _cost_and_status(*modules, x0, cost.ts, cost.solver, cost.dt0,
                                 cost.max_steps, ell, cost.checkpoints, cost.drift_bound)  # fmt: skip
+
+    def one(x0):
+        if cost.failure_cost is None:
+            return run((system, controller), x0)
+        # The double where: masking a failed row's cost is not enough, since the backward
+        # pass through its diverged solve multiplies a zero cotangent by inf (nan). So find
+        # the failures in a forward pass first, then differentiate a safe row in their place
+        # (the reference state at ts[0], which the controller holds) and mask that out.
+        fixed = jax.tree_util.tree_map(
+            lambda a: jax.lax.stop_gradient(a) if eqx.is_array(a) else a, (system, controller)
+        )
+        value, code, t_failure = run(fixed, x0)
+        ok = (code == SUCCESS) & jnp.isfinite(value)
+        x_safe = jax.lax.stop_gradient(controller.reference(cost.ts[0])[0])
+        total = run((system, controller), jnp.where(ok, x0, x_safe))[0]
+        total = jnp.where(ok & jnp.isfinite(total), total, cost.failure_cost)
+        return total, code, t_failure
 
     # Each chunk is recomputed on the backward pass, so only its inputs are stored.
     return jax.lax.map(jax.checkpoint(jax.vmap(one)), cost.x0s)

@@ -239,7 +239,9 @@ class TuneResult:
     ``theta`` and checked with [``Parametrization.check``][ambient.Parametrization.check]),
     ``losses`` (shape ``(steps + 1,)``: the cost at the start and after each step; ``nan`` where
     the closed loop failed), ``grad_norms`` (shape ``(steps + 1,)``), ``best_step`` (the index into
-    ``losses`` of ``theta``), ``initial_loss``, ``best_loss``.
+    ``losses`` of ``theta``), ``initial_loss``, ``best_loss``, ``failures`` (shape
+    ``(steps + 1,)``: how many trajectories of the cost did not end in ``"success"`` at each
+    step; with the cost's ``failure_cost`` they cost that penalty).
     """
 
     theta: Any
@@ -248,6 +250,7 @@ class TuneResult:
     losses: np.ndarray
     grad_norms: np.ndarray
     best_step: int
+    failures: np.ndarray | None = None
 
     @property
     def initial_loss(self) -> float:
@@ -315,7 +318,7 @@ def tune(
     theta = parametrization.init(system, controller)
     state = opt.init(theta)
 
-    losses, norms, thetas = [], [], []
+    losses, norms, thetas, failures = [], [], [], []
     for k in range(steps + 1):
         loss, grads, status = loss_grad_and_status(
             parametrization, system, controller, cost, theta
@@ -327,6 +330,7 @@ def tune(
         losses.append(loss if np.isfinite(loss) else np.nan)
         norms.append(norm)
         thetas.append(theta)
+        failures.append(int(np.count_nonzero(status != "success")))
         if k == steps:
             break
         theta, state = _update(opt, grads, state, theta)
@@ -340,7 +344,9 @@ def tune(
     theta = thetas[best]
     sys_best, ctrl_best = parametrization.apply(theta, system, controller)
     parametrization.check(sys_best, ctrl_best)
-    return TuneResult(theta, sys_best, ctrl_best, losses_np, np.asarray(norms), best)
+    return TuneResult(
+        theta, sys_best, ctrl_best, losses_np, np.asarray(norms), best, np.asarray(failures)
+    )
 
 
 def _check_arguments(
