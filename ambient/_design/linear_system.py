@@ -11,7 +11,7 @@ import equinox as eqx
 import numpy as np
 import scipy.linalg
 
-from .._errors import ShapeError
+from .._errors import ArgumentTypeError, ShapeError
 from .._validate import concrete_matrix, format_values, shape_str
 
 # Singular values below RANK_RTOL * max(1, ||[A, B]||) count as zero. Autodiff Jacobians are
@@ -216,3 +216,14 @@ class LinearSystem(eqx.Module):
                 f"would make them stable."
             )
         return msg
+
+
+def linear_system_argument(linear_system) -> LinearSystem:
+    """``linear_system`` if it is a [``LinearSystem``][ambient.LinearSystem]; else an
+    [``ArgumentTypeError``][ambient.ArgumentTypeError] saying where one comes from."""
+    if not isinstance(linear_system, LinearSystem):
+        raise ArgumentTypeError(
+            f"linear_system must be an ambient.LinearSystem (e.g. from ambient.linearize, or "
+            f"LinearSystem(A, B)), got {type(linear_system).__name__}."
+        )
+    return linear_system

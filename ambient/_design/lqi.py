@@ -9,10 +9,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._core.controller import AbstractController
-from .._errors import ArgumentTypeError, ShapeError
+from .._errors import ShapeError
 from .._validate import concrete_matrix, shape_str
 from .checks import weight_matrix
-from .linear_system import LinearSystem
+from .linear_system import LinearSystem, linear_system_argument
 from .lqr import lqr
 
 
@@ -36,12 +36,7 @@ def lqi(linear_system: LinearSystem, C, Q, R, Q_i) -> tuple[np.ndarray, np.ndarr
     ([``NotStabilizableError``][ambient.NotStabilizableError] when the integrators cannot be
     stabilized, e.g. an output no input reaches); [``ShapeError``][ambient.ShapeError] for ``C``.
     """
-    lin = linear_system
-    if not isinstance(lin, LinearSystem):
-        raise ArgumentTypeError(
-            f"linear_system must be an ambient.LinearSystem (e.g. from ambient.linearize), got "
-            f"{type(lin).__name__}."
-        )
+    lin = linear_system_argument(linear_system)
     n, m = lin.state_dim, lin.input_dim
     C = np.asarray(C, dtype=np.float64)
     if C.ndim != 2 or C.shape[1] != n or C.shape[0] < 1:

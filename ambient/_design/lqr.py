@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg
 
-from .._errors import ArgumentTypeError, GainConditionError, NotStabilizableError
+from .._errors import GainConditionError, NotStabilizableError
 from .._validate import format_values
 from .checks import weight_matrix
-from .linear_system import LinearSystem
+from .linear_system import LinearSystem, linear_system_argument
 
 
 def lqr(linear_system: LinearSystem, Q, R) -> np.ndarray:
@@ -29,12 +29,7 @@ def lqr(linear_system: LinearSystem, Q, R) -> np.ndarray:
     when ``Q`` leaves a mode on the imaginary axis unobserved;
     [``ShapeError``][ambient.ShapeError].
     """
-    lin = linear_system
-    if not isinstance(lin, LinearSystem):
-        raise ArgumentTypeError(
-            f"linear_system must be an ambient.LinearSystem (e.g. from ambient.linearize, or "
-            f"LinearSystem(A, B)), got {type(lin).__name__}."
-        )
+    lin = linear_system_argument(linear_system)
     n, m = lin.state_dim, lin.input_dim
     Q = weight_matrix("Q", Q, n, definite=False)
     R = weight_matrix("R", R, m, definite=True)

@@ -8,7 +8,7 @@ import numpy as np
 
 from .._errors import ArgumentTypeError, NotStabilizableError, PolePlacementError, ShapeError
 from .._validate import describe, format_values
-from .linear_system import LinearSystem
+from .linear_system import LinearSystem, linear_system_argument
 
 
 def _one(v) -> str:
@@ -75,12 +75,7 @@ def place(linear_system: LinearSystem, poles) -> np.ndarray:
     its conjugate, or a pole repeated more than ``rank B`` times, naming the pole;
     [``ArgumentTypeError``][ambient.ArgumentTypeError] for poles that are not numbers.
     """
-    lin = linear_system
-    if not isinstance(lin, LinearSystem):
-        raise ArgumentTypeError(
-            f"linear_system must be an ambient.LinearSystem (e.g. from ambient.linearize, or "
-            f"LinearSystem(A, B)), got {type(lin).__name__}."
-        )
+    lin = linear_system_argument(linear_system)
     if not lin.is_stabilizable():
         raise NotStabilizableError(lin.describe_unstabilizable())
     kd = lin.kalman_decomposition()
