@@ -30,9 +30,13 @@ from .montecarlo import MonteCarloRow as MonteCarloRow
 from .montecarlo import markdown_table as markdown_table
 from .montecarlo import median_interval as median_interval
 from .montecarlo import monte_carlo_comparison as monte_carlo_comparison
+from .montecarlo import paired_comparison as paired_comparison
+from .montecarlo import paired_table as paired_table
 from .montecarlo import recovered_by_angle as recovered_by_angle
 from .montecarlo import sample_initial_states as sample_initial_states
 from .montecarlo import sample_mismatched_plants as sample_mismatched_plants
+from .montecarlo import tilt_and_yaw as tilt_and_yaw
+from .montecarlo import tilt_table as tilt_table
 from .output_feedback import JointGains as JointGains
 from .output_feedback import JointTuningStudy as JointTuningStudy
 from .output_feedback import OutputFeedbackStudy as OutputFeedbackStudy
