@@ -106,6 +106,7 @@ from ._simulation.trajectory import Trajectory as Trajectory
 
 # the differentiable Monte-Carlo cost and gain tuning
 from ._tune.cost import MonteCarloCost as MonteCarloCost
+from ._tune.cost import QuadraticCost as QuadraticCost
 from ._tune.cost import QuadraticMetricCost as QuadraticMetricCost
 from ._tune.cost import trajectory_cost as trajectory_cost
 from ._tune.tune import LQRWeights as LQRWeights

@@ -25,6 +25,7 @@ import numpy as np
 
 from .._core.controller import AbstractController
 from .._core.system import AbstractSystem
+from .._design.checks import weight_matrix
 from .._errors import ArgumentError, ShapeError
 from .._simulation.options import SolveOptions
 from .._simulation.simulate import check_modules
@@ -53,6 +54,37 @@ class QuadraticMetricCost(eqx.Module):
         m = self.system.metrics(x, x_ref)
         du = u - u_ref
         return sum(v**2 for v in m.values()) + self.control_weight * (du @ du)
+
+
+class QuadraticCost(eqx.Module):
+    """The running cost ``l = dx^T Q dx + du^T R du``, ``dx = x - x_ref``, ``du = u - u_ref``,
+    on the flat (ambient) coordinates: the LQR's own cost, smooth everywhere (on SO(3) the
+    attitude term is chordal, ``||R - R_ref||_F^2`` weighted, with no geodesic angle whose
+    derivative is singular at 0 and 180 degrees or which needs an exact rotation).
+
+    **Arguments:** ``Q`` ``(n, n)`` symmetric positive semi-definite, ``R`` ``(m, m)``
+    symmetric positive semi-definite.
+
+    **Raises:** [``ShapeError``][ambient.ShapeError], [``NonFiniteError``][ambient.NonFiniteError]
+    or [``GainConditionError``][ambient.GainConditionError] for weights that are not square,
+    finite and positive semi-definite.
+    """
+
+    Q: jax.Array
+    R: jax.Array
+
+    def __init__(self, Q, R):
+        out = []
+        for name, W in (("Q", Q), ("R", R)):
+            W = np.asarray(as_real_array(name, W), dtype=np.float64)
+            if W.ndim != 2 or W.shape[0] != W.shape[1]:
+                raise ShapeError(f"{name} must be square, got shape {shape_str(W.shape)}.")
+            out.append(jnp.asarray(weight_matrix(name, W, W.shape[0], definite=False)))
+        self.Q, self.R = out
+
+    def __call__(self, t, x, u, x_ref, u_ref) -> jax.Array:
+        dx, du = x - x_ref, u - u_ref
+        return dx @ self.Q @ dx + du @ self.R @ du
 
 
 def trajectory_cost(

@@ -263,7 +263,13 @@ class Quadrotor(AbstractSystem):
         yaw = full - base  # what the yaw torque adds to each rotor
         # Largest s in [0, 1] with f_min <= base + s yaw <= f_max on every rotor.
         room = jnp.where(yaw > 0, self.f_max - base, self.f_min - base)
-        ratio = jnp.where(yaw != 0, room / jnp.where(yaw != 0, yaw, 1.0), jnp.inf)
+        # An infinite room (no limit on that side) is an infinite ratio; dividing it would
+        # give the same value but a nan derivative (-room / yaw^2 = inf times a zero
+        # cotangent), which reaches every gradient through the where on rotor_limits.
+        bounded = (yaw != 0) & jnp.isfinite(room)
+        ratio = jnp.where(
+            bounded, jnp.where(bounded, room, 0.0) / jnp.where(bounded, yaw, 1.0), jnp.inf
+        )
         s = jnp.clip(jnp.min(ratio), 0.0, 1.0)
         kept = jnp.where(self.yaw_first, base + s * yaw, full)
         return jnp.clip(kept, self.f_min, self.f_max)

@@ -1,0 +1,99 @@
+"""The quadrotor parametrizations for ambient.tune: HoverLQRWeights (the hover LQR's weights)
+and LeeGains (Lee's four gains).
+
+References: ``hover_lqr`` / ``default_weights`` and the LeeController as built (theta = 0
+must give them back), and central finite differences of the same Monte-Carlo cost (for the
+gradient through the parametrization, the Riccati solve and the closed loop).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import ambient
+from ambient import quadrotor as qr
+from ambient._tune.tune import loss_and_grad
+
+QUAD = qr.Quadrotor()
+LQR, _ = qr.hover_lqr(QUAD)
+LEE = qr.LeeController(qr.hover_reference(QUAD), QUAD)
+TS = np.linspace(0.0, 0.5, 26)
+DT = 0.01
+
+
+def _rotation(axis, angle):
+    return ambient.so3.exp(np.asarray(axis, dtype=float) / np.linalg.norm(axis) * angle)
+
+
+@pytest.fixture(scope="module")
+def cost():
+    # Two tilted starts with some rate, 0.5 s: short enough to compile once per controller.
+    x0s = np.stack([
+        qr.pack_state(np.zeros(3), np.zeros(3), _rotation([1, 0.3, 0], 0.6), [0.2, -0.1, 0.3]),
+        qr.pack_state([0.1, 0, -0.1], np.zeros(3), _rotation([0, 1, 0.5], 1.2), np.zeros(3)),
+    ])  # fmt: skip
+    # The LQR's own quadratic cost on the flat state (the default metric cost's geodesic
+    # angle is nan for a rotation off SO(3) by more than 1e-6, which RK4 reaches).
+    ell = ambient.QuadraticCost(*qr.default_weights(QUAD))
+    return ambient.MonteCarloCost(x0s, TS, dt=DT, running_cost=ell, failure_cost=1e3)
+
+
+def test_theta_zero_gives_back_the_starting_controllers():
+    par = qr.HoverLQRWeights(QUAD)
+    theta = par.init(QUAD, LQR)
+    Q, R = par.weights(theta)
+    Q0, R0 = qr.default_weights(QUAD)
+    assert np.array_equal(np.asarray(Q), Q0) and np.array_equal(np.asarray(R), R0)
+    _, ctrl = par.apply(theta, QUAD, LQR)
+    np.testing.assert_allclose(np.asarray(ctrl.K), np.asarray(LQR.K), rtol=1e-10, atol=1e-10)
+    assert np.array_equal(np.asarray(ctrl.x0), np.asarray(LQR.x0))
+    par.check(QUAD, ctrl)
+
+    lee = qr.LeeGains()
+    _, ctrl = lee.apply(lee.init(QUAD, LEE), QUAD, LEE)
+    for k in ("k_x", "k_v", "k_R", "k_Omega"):
+        assert float(getattr(ctrl, k)) == float(getattr(LEE, k))
+    # A step in theta scales the gains by its exponential.
+    _, scaled = lee.apply({"k_x": 0.5, "k_v": 0.0, "k_R": -1.0, "k_Omega": 0.0}, QUAD, LEE)
+    np.testing.assert_allclose(float(scaled.k_x), float(LEE.k_x) * np.exp(0.5), rtol=1e-15)
+    np.testing.assert_allclose(float(scaled.k_R), float(LEE.k_R) * np.exp(-1.0), rtol=1e-15)
+
+
+def test_the_parametrizations_refuse_the_other_controller():
+    with pytest.raises(ambient.ArgumentTypeError, match="StateFeedback"):
+        qr.HoverLQRWeights(QUAD).init(QUAD, LEE)
+    with pytest.raises(ambient.ArgumentTypeError, match="LeeController"):
+        qr.LeeGains().init(QUAD, LQR)
+    with pytest.raises(ambient.ArgumentTypeError, match="Quadrotor"):
+        qr.HoverLQRWeights(LQR)
+    with pytest.raises(ambient.ShapeError, match="diagonal"):
+        qr.HoverLQRWeights(QUAD, Q=np.ones((18, 18)) + 18 * np.eye(18))
+
+
+def _directional_check(par, controller, cost, seed):
+    theta = par.init(QUAD, controller)
+    value, g = loss_and_grad(par, QUAD, controller, cost, theta)
+    assert np.isfinite(float(value))
+    rng = np.random.default_rng(seed)
+    v = {k: rng.normal(size=np.shape(a)) for k, a in theta.items()}
+    exact = sum(float(np.sum(np.asarray(g[k]) * v[k])) for k in theta)
+
+    def J(s):
+        moved = {k: theta[k] + s * v[k] for k in theta}
+        return float(cost(*par.apply(moved, QUAD, controller)))
+
+    h = 1e-4
+    fd = (J(h) - J(-h)) / (2 * h)
+    assert abs(exact) > 1e-3 * abs(float(value))
+    assert abs(fd - exact) / abs(exact) < 1e-5, (fd, exact)
+
+
+@pytest.mark.slow  # compiles the quadrotor cost and its gradient
+def test_hover_lqr_weight_gradient_matches_central_differences(cost):
+    _directional_check(qr.HoverLQRWeights(QUAD), LQR, cost, seed=0)
+
+
+@pytest.mark.slow  # compiles the quadrotor cost and its gradient for Lee's controller
+def test_lee_gain_gradient_matches_central_differences(cost):
+    _directional_check(qr.LeeGains(), LEE, cost, seed=1)
