@@ -207,7 +207,7 @@ def test_flat_outputs_that_are_not_each_others_derivatives_are_refused():
     # rotorpy 3.0's ThreeDCircularTraj gives z jerk +r w^3 cos(w t) for z = r sin(w t): the
     # sign is wrong, and a reference that differentiated x_d itself would disagree with it.
     tilted = ThreeDCircularTraj(radius=np.array([1.0, 1.0, 0.3]), freq=np.array([0.2, 0.2, 0.4]))
-    with pytest.raises(ambient.ReferenceTrajectoryError, match="'x_dddot' is not the derivative"):
+    with pytest.raises(ambient.ReferenceTrajectoryError, match="'x_dddot' and 'x_ddot' disagree"):
         RP.reference_from_rotorpy(tilted, Q.Quadrotor(), 1.0)
 
 
@@ -249,6 +249,19 @@ def test_the_harness_flies_se3control_as_environment_run_does():
     np.testing.assert_array_equal(
         ours.control["cmd_motor_speeds"], theirs["control"]["cmd_motor_speeds"]
     )
+    # A bound on |x - x_d| ends the flight "diverged" at the first state past it.
+    err = np.linalg.norm(ours.state["x"] - ours.flat["x"], axis=1)
+    k = int(np.argmax(err > 0.5 * err.max()))
+    lost = RP.fly(
+        Multirotor(HUMMINGBIRD, initial_state=copy.deepcopy(start)),
+        SE3Control(HUMMINGBIRD),
+        traj,
+        0.5,
+        wind=wind,
+        position_bound=0.5 * err.max(),
+    )
+    assert lost.status == "diverged" and lost.time.size == k + 1
+    np.testing.assert_array_equal(lost.state["x"], ours.state["x"][: k + 1])
 
 
 @pytest.mark.slow  # Lee's law compiles through four derivatives of the reference (~25 s)
@@ -297,3 +310,28 @@ def test_bad_input_is_refused_by_name(hummingbird):
         RP.reference_from_rotorpy(object(), Q.Quadrotor(), 1.0)
     with pytest.raises(ambient.ArgumentError, match="t_final"):
         RP.reference_from_rotorpy(traj, Q.Quadrotor(), -1.0)
+
+
+@pytest.mark.slow  # designs and flies four controllers (about a minute on 2 cores)
+def test_reproduce_rotorpy_writes_every_controller_row(tmp_path):
+    from ambient.cli.reproduce import reproduce_rotorpy
+    from ambient.experiments.rotorpy import CONTROLLERS, CSV_HEADER
+
+    csv, png = reproduce_rotorpy(
+        tmp_path, vehicles=("hummingbird",), trajectories=("circle",), t_final=2.0
+    )
+    lines = csv.read_text().splitlines()
+    assert lines[0] == CSV_HEADER
+    rows = [dict(zip(CSV_HEADER.split(","), ln.split(","), strict=True)) for ln in lines[1:]]
+    assert [(r["wind"], r["controller"]) for r in rows] == [
+        (w, c) for w in ("none", "sinusoid") for c in CONTROLLERS
+    ]
+    for r in rows:
+        assert r["status"] == "success" and r["vehicle"] == "hummingbird"
+        rms, peak = float(r["rms_err_x"]), float(r["max_err_x"])
+        assert 0 < rms <= peak < 0.5 and 0 <= float(r["saturated_fraction"]) <= 1
+        assert 0 < float(r["rms_err_R_deg"]) < 20
+    calm = {r["controller"]: float(r["max_err_x"]) for r in rows if r["wind"] == "none"}
+    windy = {r["controller"]: float(r["max_err_x"]) for r in rows if r["wind"] != "none"}
+    assert all(windy[c] != calm[c] for c in CONTROLLERS)  # the wind reaches the plant
+    assert png.stat().st_size > 10_000

@@ -9,4 +9,5 @@ EXPERIMENTS = (
     "quadrotor-montecarlo",
     "estimation",
     "output-feedback",
+    "rotorpy",
 )

@@ -42,13 +42,14 @@ def _run(setup) -> Trajectory:
 
 def reproduce(which: str, out: str | Path, *, n: int | None = None, seed: int = 0) -> list[Path]:
     """Run one experiment (``"stabilization"``, ``"tracking"`` or ``"drift"``) and write
-    ``out/<which>.png`` and ``out/<which>.csv``; ``"quadrotor"`` and
-    ``"quadrotor-montecarlo"`` write the files listed in ``reproduce_quadrotor`` and
-    ``reproduce_quadrotor_monte_carlo`` (``n``, default 500, and ``seed`` are the latter's);
-    ``"estimation"`` writes those of ``reproduce_estimation`` (``n`` runs per estimator and
-    scenario, default 1000); ``"output-feedback"`` writes ``output_feedback.png`` and
-    ``output_feedback.csv`` ([``run_output_feedback``][ambient.experiments.run_output_feedback],
-    ``n`` default 1000, and ``seed``). Returns the paths written."""
+        ``out/<which>.png`` and ``out/<which>.csv``; ``"quadrotor"`` and
+        ``"quadrotor-montecarlo"`` write the files listed in ``reproduce_quadrotor`` and
+        ``reproduce_quadrotor_monte_carlo`` (``n``, default 500, and ``seed`` are the latter's);
+        ``"estimation"`` writes those of ``reproduce_estimation`` (``n`` runs per estimator and
+        scenario, default 1000); ``"output-feedback"`` writes ``output_feedback.png`` and
+        ``output_feedback.csv`` ([``run_output_feedback``][ambient.experiments.run_output_feedback],
+        ``n`` default 1000, and ``seed``); ``"rotorpy"`` writes ``rotorpy.csv`` and ``rotorpy.png``
+    (``reproduce_rotorpy``). Returns the paths written."""
     from .. import plot
 
     if which not in EXPERIMENTS:
@@ -62,6 +63,8 @@ def reproduce(which: str, out: str | Path, *, n: int | None = None, seed: int = 
         return reproduce_quadrotor_monte_carlo(out, n=500 if n is None else n, seed=seed)
     if which == "estimation":
         return reproduce_estimation(out, n=1000 if n is None else n, seed=seed)
+    if which == "rotorpy":
+        return reproduce_rotorpy(out)
     if which == "output-feedback":
         from ..experiments.output_feedback import run_output_feedback, write_output_feedback
 
@@ -298,3 +301,24 @@ def reproduce_estimation(out: Path, *, n: int = 1000, seed: int = 0, **kw) -> li
         js.write_text(json.dumps(_finite(study.summary), indent=2) + "\n")
     plot.save(plot_estimation(study), png)
     return [png, csv, js]
+
+
+# -- rotorpy ----------------------------------------------------------------------------------
+def reproduce_rotorpy(out: Path, **kw) -> list[Path]:
+    """``rotorpy``'s Crazyflie and Hummingbird on its circle, Lissajous curve and minimum-snap
+    path, with and without its wind, flown by ``rotorpy``'s ``SE3Control`` and the ambient
+    designs ([``run_rotorpy_comparison``][ambient.experiments.run_rotorpy_comparison], ``kw``
+    are its options): writes ``rotorpy.csv`` (header ``CSV_HEADER`` of
+    ``ambient.experiments.rotorpy``, one row per flight) and ``rotorpy.png``. Needs the
+    ``rotorpy`` extra."""
+    from .. import plot
+    from ..experiments.plots import plot_rotorpy_comparison
+    from ..experiments.rotorpy import run_rotorpy_comparison, write_rotorpy_csv
+    from ..interop.rotorpy import require_rotorpy
+
+    require_rotorpy()
+    rows = run_rotorpy_comparison(**kw)
+    csv = write_rotorpy_csv(rows, out / "rotorpy.csv")
+    png = out / "rotorpy.png"
+    plot.save(plot_rotorpy_comparison(rows), png)
+    return [csv, png]

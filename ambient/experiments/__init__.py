@@ -3,11 +3,11 @@
 The paper's Fig. 1 and Fig. 2 and the drift comparison on the rigid body; Lee 2010's two
 quadrotor cases, flown by Lee's controller and by the ambient designs; the quadrotor
 Monte-Carlo comparison from uniform attitudes; [``run_sweep``][ambient.experiments.run_sweep],
-the rigid-body sweep of ``ambient sweep``; the attitude-estimation study; and the plots of
-these. Each ``*_setup`` returns ``(system, controller, x0, ts)`` so the exact experiment can
-be rerun or varied. The pinned
-constants of a study (save grids, step sizes, thresholds) live here, not in the model
-namespaces.
+the rigid-body sweep of ``ambient sweep``; the attitude-estimation study; ``rotorpy``'s
+vehicles flown by ``rotorpy``'s controller and the ambient designs; and the plots of these.
+Each ``*_setup`` returns ``(system, controller, x0, ts)`` so the exact experiment can be rerun
+or varied. The pinned constants of a study (save grids, step sizes, thresholds) live here, not
+in the model namespaces.
 """
 
 from .estimation import EstimationStudy as EstimationStudy
@@ -49,4 +49,11 @@ from .paper import tracking_setup as tracking_setup
 from .plots import plot_drift_comparison as plot_drift_comparison
 from .plots import plot_quadrotor_case as plot_quadrotor_case
 from .plots import plot_quadrotor_monte_carlo as plot_quadrotor_monte_carlo
+from .plots import plot_rotorpy_comparison as plot_rotorpy_comparison
+from .rotorpy import RotorpyRow as RotorpyRow
+from .rotorpy import rotorpy_designs as rotorpy_designs
+from .rotorpy import rotorpy_trajectory as rotorpy_trajectory
+from .rotorpy import rotorpy_wind as rotorpy_wind
+from .rotorpy import run_rotorpy_comparison as run_rotorpy_comparison
+from .rotorpy import write_rotorpy_csv as write_rotorpy_csv
 from .sweep import run_sweep as run_sweep

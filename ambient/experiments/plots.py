@@ -1,5 +1,5 @@
-"""Plots of the experiments' results: the drift comparison, Lee's cases and the quadrotor
-Monte-Carlo comparison. With [``ambient.plot``][], the only modules that import matplotlib (here
+"""Plots of the experiments' results: the drift comparison, Lee's cases, the quadrotor
+Monte-Carlo comparison and the ``rotorpy`` comparison. With [``ambient.plot``][], the only modules that import matplotlib (here
 inside each function, so importing ``ambient.experiments`` stays light for the command line)."""
 
 from __future__ import annotations
@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from .montecarlo import ATTITUDE, PEAK_ROTOR
+from .rotorpy import CONTROLLERS as ROTORPY_CONTROLLERS
 
 
 def plot_drift_comparison(runs, *, dt: float | None = None):
@@ -181,4 +182,41 @@ def plot_quadrotor_monte_carlo(mc, *, labels=None, title: str | None = None):
     if title:
         fig.suptitle(title)
     fig.tight_layout(rect=(0.0, 0.0, 1.0, 0.97) if title else None)
+    return fig
+
+
+def plot_rotorpy_comparison(rows):
+    """``|x - x_d|`` against time, one panel per vehicle and trajectory, one colour per
+    controller, solid without wind and dashed with it. **Returns:** the ``Figure``."""
+    import matplotlib.pyplot as plt
+
+    vehicles = list(dict.fromkeys(r.vehicle for r in rows))
+    trajs = list(dict.fromkeys(r.trajectory for r in rows))
+    colors = dict(
+        zip(ROTORPY_CONTROLLERS, ("black", "tab:blue", "tab:orange", "tab:red"), strict=True)
+    )
+    fig, axes = plt.subplots(
+        len(vehicles), len(trajs), figsize=(4.2 * len(trajs), 3.2 * len(vehicles)),
+        squeeze=False, sharex=True,
+    )  # fmt: skip
+    for r in rows:
+        ax = axes[vehicles.index(r.vehicle), trajs.index(r.trajectory)]
+        style = "-" if r.wind == "none" else "--"
+        label = r.controller if r.wind == "none" else None
+        ax.semilogy(r.time, np.maximum(r.err_x, 1e-3), style, color=colors[r.controller], lw=1.0,
+                    label=label)  # fmt: skip
+    for i, v in enumerate(vehicles):
+        for j, t in enumerate(trajs):
+            ax = axes[i, j]
+            ax.set_title(f"{v}, {t}", fontsize="medium")
+            ax.set_ylim(1e-3, None)  # the first steps start at 0
+            ax.grid(True, which="both", alpha=0.3)
+            if j == 0:
+                ax.set_ylabel(r"$|x - x_d|$ (m)")
+            if i == len(vehicles) - 1:
+                ax.set_xlabel("time (s)")
+    axes[0, 0].legend(fontsize="x-small", title="solid: no wind, dashed: wind",
+                      title_fontsize="x-small")  # fmt: skip
+    fig.suptitle("rotorpy's plant (motor lag, rotor drag, aerodynamics), 100 Hz")
+    fig.tight_layout()
     return fig

@@ -30,7 +30,7 @@ step at a time, so a flight here is one Python loop on NumPy arrays.
   and its first four derivatives, ``yaw``, ``yaw_dot`` (and ``yaw_ddot`` in 3.0). Ambient's
   [``FlatReference``][ambient.quadrotor.FlatReference] differentiates its position and
   heading functions by autodiff, so they are rebuilt as piecewise polynomials that match
-  every sampled derivative at knots every 0.05 s: degree 9 for the position (``C^4``),
+  every sampled derivative at knots every 0.1 s: degree 9 for the position (``C^4``),
   degree 5 (or 3 without ``yaw_ddot``) for the yaw. Sampled derivatives that are not each
   other's derivatives are refused: ``rotorpy`` 3.0's ``ThreeDCircularTraj`` gives the jerk
   of its ``z = r sin(w t)`` with the wrong sign, so only its level circles pass.
@@ -91,7 +91,9 @@ _STATE_KEYS = ("x", "v", "q", "w")
 _FLAT_KEYS = ("x", "x_dot", "x_ddot", "x_dddot", "x_ddddot", "yaw", "yaw_dot")
 
 
-def _rotorpy() -> Any:
+def require_rotorpy() -> Any:
+    """The ``rotorpy`` module; [``MissingDependencyError``][ambient.MissingDependencyError]
+    naming the extra when it is not installed."""
     try:
         import rotorpy
     except ImportError as e:  # pragma: no cover - depends on the environment
@@ -472,7 +474,7 @@ def check_derivatives(ts, derivatives, names, *, tol: float = DERIVATIVE_TOL) ->
     """
     h = np.diff(ts)[:, None]
     D = np.asarray(derivatives)
-    for k in range(D.shape[1] - 2):
+    for k in reversed(range(D.shape[1] - 2)):  # from the top: a wrong y_j fails at j - 1 first
         y, dy, ddy = D[:, k], D[:, k + 1], D[:, k + 2]
         res = np.diff(y, axis=0) - 0.5 * h * (dy[1:] + dy[:-1]) + h**2 / 12 * np.diff(ddy, axis=0)
         scale = h * (np.max(np.abs(dy), axis=0) + 1e-12)
@@ -480,7 +482,8 @@ def check_derivatives(ts, derivatives, names, *, tol: float = DERIVATIVE_TOL) ->
         if bad.size:
             i, j = (int(v) for v in bad[0])
             raise ReferenceTrajectoryError(
-                f"the trajectory's {names[k + 1]!r} is not the derivative of its {names[k]!r}: "
+                f"the trajectory's {names[k + 1]!r} and {names[k]!r} disagree (one is not the "
+                "other's derivative): "
                 f"component {j}, on [{ts[i]:.6g}, {ts[i + 1]:.6g}] s, "
                 f"{names[k]} changes by {float(np.diff(y, axis=0)[i, j]):.6g} where "
                 f"{names[k + 1]} (and {names[k + 2]}) integrate to "
@@ -490,7 +493,7 @@ def check_derivatives(ts, derivatives, names, *, tol: float = DERIVATIVE_TOL) ->
 
 
 def reference_from_rotorpy(
-    trajectory, quadrotor: Quadrotor, t_final: float, *, dt: float = 0.05
+    trajectory, quadrotor: Quadrotor, t_final: float, *, dt: float = 0.1
 ) -> FlatReference:
     """A ``rotorpy`` trajectory as an ambient [``FlatReference``][ambient.quadrotor.FlatReference]
     in Lee's frame, for ``quadrotor`` (e.g. from [``quadrotor_from_rotorpy``][]).
@@ -500,8 +503,8 @@ def reference_from_rotorpy(
     with its four derivatives (degree 9), yaw with ``yaw_dot`` and ``yaw_ddot`` (degree 5;
     degree 3 without ``yaw_ddot``), heading ``b1_d = (cos psi, -sin psi, 0)``. At the knots
     the reference is ``rotorpy``'s to rounding; between them it is the interpolant (on
-    ``rotorpy``'s circle with ``dt = 0.05``: position to 1e-15 m, acceleration to 3e-12 m/s^2,
-    snap to 4e-8 m/s^4). The knots are not the simulator's 100 Hz steps: four derivatives of a
+    ``rotorpy``'s circle with ``dt = 0.1``: position to 1e-15 m, acceleration to 1e-13 m/s^2,
+    snap to 2e-9 m/s^4). The knots are not the simulator's 100 Hz steps: four derivatives of a
     piece of length ``h`` magnify the rounding of the samples by about ``1 / h^4``, which at
     ``h = 0.01`` leaves 1e-5 in the snap and a torque reference that jumps.
 
@@ -529,7 +532,8 @@ class Flight:
     """One flight of [``fly``][]: ``time`` (shape ``(N,)``), ``state``, ``control`` and
     ``flat`` (dicts of arrays with a leading axis of ``N``, as ``rotorpy.simulate`` returns
     them) and ``status``: ``"success"`` (ran to ``t_final``), ``"over_speed"``,
-    ``"over_spin"`` (``rotorpy``'s safety exits) or ``"non_finite"`` (a command was NaN or
+    ``"over_spin"`` (``rotorpy``'s safety exits), ``"diverged"`` (farther than
+    ``position_bound`` from the trajectory) or ``"non_finite"`` (a command was NaN or
     infinite)."""
 
     time: np.ndarray
@@ -543,9 +547,11 @@ def _merge(dicts: Sequence[Mapping]) -> dict[str, np.ndarray]:
     return {k: np.array([d[k] for d in dicts]) for k in dicts[0]}
 
 
-def _exit(state: Mapping, control: Mapping) -> str | None:
+def _exit(state: Mapping, control: Mapping, flat: Mapping, bound: float | None) -> str | None:
     if not all(np.all(np.isfinite(np.asarray(v, dtype=np.float64))) for v in control.values()):
         return "non_finite"
+    if bound is not None and not np.linalg.norm(state["x"] - flat["x"]) <= bound:
+        return "diverged"
     if np.any(np.abs(state["v"]) > 20):  # rotorpy.simulate.safety_exit's thresholds
         return "over_speed"
     if np.any(np.abs(state["w"]) > 100):
@@ -561,6 +567,7 @@ def fly(
     *,
     wind=None,
     sim_rate: float = 100.0,
+    position_bound: float | None = None,
 ) -> Flight:
     """Fly ``controller`` on ``rotorpy``'s ``vehicle`` along ``trajectory`` with ``rotorpy``'s
     own loop (module docstring): the harness ambient's comparisons use.
@@ -569,14 +576,17 @@ def fly(
     ``initial_state`` is the start); ``controller``, anything with ``rotorpy``'s
     ``update(t, state, flat_output)`` (``SE3Control``, a [``RotorpyController``][]);
     ``trajectory``, a ``rotorpy`` trajectory; ``t_final`` (s); ``wind``, a ``rotorpy`` wind
-    profile (default none); ``sim_rate`` (Hz, default 100, as ``Environment``'s).
+    profile (default none); ``sim_rate`` (Hz, default 100, as ``Environment``'s);
+    ``position_bound`` (m): stop ``"diverged"`` once ``|x - x_d|`` exceeds it (default
+    ``None``: only ``rotorpy``'s own exits, so the loop is ``Environment.run``'s).
 
     **Returns:** a [``Flight``][].
     """
     t_final = positive_number("t_final", t_final)
     dt = 1.0 / positive_number("sim_rate", sim_rate)
+    bound = positive_number("position_bound", position_bound, allow_none=True)
     if wind is None:
-        _rotorpy()  # names the extra to install when rotorpy is missing
+        require_rotorpy()  # names the extra to install when rotorpy is missing
         from rotorpy.wind.default_winds import NoWind
 
         wind = NoWind()
@@ -587,7 +597,7 @@ def fly(
     control = [controller.update(time[-1], state[-1], flat[-1])]
     status = None
     while True:
-        status = status or _exit(state[-1], control[-1])
+        status = status or _exit(state[-1], control[-1], flat[-1], bound)
         if status or time[-1] >= t_final:
             break
         time.append(time[-1] + dt)

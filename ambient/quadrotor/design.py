@@ -145,12 +145,14 @@ def tracking_tvlqr(
     *,
     num_points: int = 1001,
     check_points: int = 1001,
+    tol: float = 1e-10,
 ) -> TimeVaryingStateFeedback:
     """Ambient TV-LQR along a flat reference:
     ``u = u_d(t) - K(t) (x - x_d(t))``.
 
-    ``linearize_along`` checks the reference (to 1e-10) at ``check_points`` times in
-    ``t_span``; ``tvlqr`` integrates the Riccati equation backward from ``t_span[1]`` and
+    ``linearize_along`` checks the reference (to ``tol``, default 1e-10) at ``check_points``
+    times in ``t_span`` (an interpolated reference, such as a ``rotorpy`` trajectory's, holds
+    its fourth derivative only to about 1e-9); ``tvlqr`` integrates the Riccati equation backward from ``t_span[1]`` and
     stores ``P`` on ``num_points`` times.
 
     Past the horizon: the terminal cost is the infinite-horizon one at the final point,
@@ -165,7 +167,7 @@ def tracking_tvlqr(
     linearization at ``t1`` has no stabilizing Riccati solution.
     """
     t0, t1 = (float(t) for t in t_span)
-    lin = reference.linearize(quadrotor, np.linspace(t0, t1, int(check_points)))
+    lin = reference.linearize(quadrotor, np.linspace(t0, t1, int(check_points)), tol=tol)
     Q0, R0 = default_weights(quadrotor)
     Q = weight_matrix("Q", Q0 if Q is None else Q, 18, definite=False)
     R = weight_matrix("R", R0 if R is None else R, 4, definite=True)
