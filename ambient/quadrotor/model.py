@@ -29,6 +29,7 @@ import numpy as np
 from .._core.layout import Component, StateLayout, safe_norm
 from .._core.system import AbstractSystem
 from .._errors import ArgumentError
+from .._linalg import solve as small_solve
 from .._validate import (
     check_shape,
     check_symmetric_positive_definite,
@@ -250,7 +251,7 @@ class Quadrotor(AbstractSystem):
 
     def rotor_thrusts(self, u) -> jax.Array:
         """The rotor thrusts ``A^-1 (f, M)`` that produce the input ``u``, shape ``(4,)``."""
-        return jnp.linalg.solve(self.allocation(), check_shape("u", u, (4,)))
+        return small_solve(self.allocation(), check_shape("u", u, (4,)))
 
     def applied_rotor_thrusts(self, u) -> jax.Array:
         """The rotor thrusts delivered for input ``u``:
@@ -288,7 +289,7 @@ class Quadrotor(AbstractSystem):
         J = self.inertia
         e3 = jnp.asarray(E3)
         dv = self.gravity * e3 - (f / self.mass) * (R @ e3)
-        dOmega = jnp.linalg.solve(J, M - jnp.cross(Omega, J @ Omega))
+        dOmega = small_solve(J, M - jnp.cross(Omega, J @ Omega))  # no LAPACK (_linalg.py)
         return jnp.concatenate([v, dv, (R @ so3.hat(Omega)).reshape(9), dOmega])
 
 
