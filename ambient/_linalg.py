@@ -16,15 +16,20 @@ import jax.numpy as jnp
 def solve(A, b) -> jax.Array:
     """``A^-1 b`` for a small square ``A`` (shape ``(n, n)``, ``n`` up to about 6) and ``b`` of
     shape ``(n,)``: Gaussian elimination with partial pivoting, unrolled over ``n``; no LAPACK
-    call, so it batches without one."""
+    call, so it batches without one. Rows are swapped and eliminated with one-hot products and
+    outer products only (no gather or scatter: XLA:CPU with multi-output fusion failed to
+    compile the scatter form)."""
     n = A.shape[0]
     M = jnp.concatenate([A, b[:, None]], axis=1)
+    rows = jnp.arange(n)
     for k in range(n):
-        p = k + jnp.argmax(jnp.abs(M[k:, k]))
-        row_k, row_p = M[k], M[p]
-        M = M.at[k].set(row_p).at[p].set(row_k)
-        factors = M[k + 1 :, k] / M[k, k]
-        M = M.at[k + 1 :].add(-factors[:, None] * M[k])
+        below = rows >= k
+        p = jnp.argmax(jnp.where(below, jnp.abs(M[:, k]), -1.0))
+        e_k, e_p = (rows == k).astype(M.dtype), (rows == p).astype(M.dtype)
+        row_k, row_p = M[k], e_p @ M
+        M = M + jnp.outer(e_k, row_p - row_k) + jnp.outer(e_p, row_k - row_p)
+        factors = jnp.where(rows > k, M[:, k] / M[k, k], 0.0)
+        M = M - jnp.outer(factors, M[k])
     x: list[jax.Array] = [jnp.zeros((), M.dtype)] * n
     for i in reversed(range(n)):
         acc = sum((M[i, j] * x[j] for j in range(i + 1, n)), jnp.zeros((), M.dtype))

@@ -218,12 +218,13 @@ class LinearSystem(eqx.Module):
         return msg
 
 
-def linear_system_argument(linear_system) -> LinearSystem:
-    """``linear_system`` if it is a [``LinearSystem``][ambient.LinearSystem]; else an
+def linear_system_argument(value) -> LinearSystem:
+    """``value`` (the ``linear_system`` argument of a design function) if it is a
+    [``LinearSystem``][ambient.LinearSystem]; else an
     [``ArgumentTypeError``][ambient.ArgumentTypeError] saying where one comes from."""
-    if not isinstance(linear_system, LinearSystem):
+    if not isinstance(value, LinearSystem):
         raise ArgumentTypeError(
             f"linear_system must be an ambient.LinearSystem (e.g. from ambient.linearize, or "
-            f"LinearSystem(A, B)), got {type(linear_system).__name__}."
+            f"LinearSystem(A, B)), got {type(value).__name__}."
         )
-    return linear_system
+    return value
