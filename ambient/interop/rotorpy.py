@@ -58,11 +58,10 @@ from .._core.controller import AbstractController, sample_period
 from .._errors import (
     ArgumentError,
     ArgumentTypeError,
-    MissingDependencyError,
     ReferenceTrajectoryError,
     ShapeError,
 )
-from .._validate import concrete_matrix, positive_number
+from .._validate import concrete_matrix, positive_number, require
 from ..quadrotor.model import GRAVITY, Quadrotor, pack_state, unpack_state
 from ..quadrotor.reference import FlatReference
 
@@ -94,13 +93,7 @@ _FLAT_KEYS = ("x", "x_dot", "x_ddot", "x_dddot", "x_ddddot", "yaw", "yaw_dot")
 def require_rotorpy() -> Any:
     """The ``rotorpy`` module; [``MissingDependencyError``][ambient.MissingDependencyError]
     naming the extra when it is not installed."""
-    try:
-        import rotorpy
-    except ImportError as e:  # pragma: no cover - depends on the environment
-        raise MissingDependencyError(
-            'ambient.interop.rotorpy needs the rotorpy package: pip install "ambient-control[rotorpy]".'
-        ) from e
-    return rotorpy
+    return require("rotorpy", "rotorpy", by="ambient.interop.rotorpy", name="the rotorpy package")
 
 
 # -- vehicles -----------------------------------------------------------------------------
