@@ -97,3 +97,19 @@ def test_hover_lqr_weight_gradient_matches_central_differences(cost):
 @pytest.mark.slow  # compiles the quadrotor cost and its gradient for Lee's controller
 def test_lee_gain_gradient_matches_central_differences(cost):
     _directional_check(qr.LeeGains(), LEE, cost, seed=1)
+
+
+@pytest.mark.slow  # an end-to-end tuning study, tiny: compiles the cost, its gradient, a batch
+def test_the_tuning_study_counts_add_up():
+    from ambient.experiments import quadrotor_tuning_study
+
+    s = quadrotor_tuning_study(n_train=2, n_test=6, train_t1=0.2, train_dt=0.01, steps=1,
+                               test_t1=0.5, test_dt=0.01)  # fmt: skip
+    assert set(s.held_out) == {"lqr", "lqr_tuned", "lee"}
+    for o in s.held_out.values():
+        assert sum(o.statuses.values()) == 6
+        assert o.recovered == o.statuses.get("converged", 0) / 6
+        assert o.recovered_ci[0] <= o.recovered <= o.recovered_ci[1]
+    r = s.tuning["lqr"]
+    assert r.failures.shape == (2,) and r.losses.shape == (2,)
+    assert "recovered" in s.summary()

@@ -54,6 +54,9 @@ from .plots import plot_drift_comparison as plot_drift_comparison
 from .plots import plot_quadrotor_case as plot_quadrotor_case
 from .plots import plot_quadrotor_monte_carlo as plot_quadrotor_monte_carlo
 from .plots import plot_rotorpy_comparison as plot_rotorpy_comparison
+from .quadrotor_tuning import QuadrotorTuningStudy as QuadrotorTuningStudy
+from .quadrotor_tuning import TuningOutcome as TuningOutcome
+from .quadrotor_tuning import quadrotor_tuning_study as quadrotor_tuning_study
 from .rotorpy import RotorpyRow as RotorpyRow
 from .rotorpy import rotorpy_designs as rotorpy_designs
 from .rotorpy import rotorpy_trajectory as rotorpy_trajectory
