@@ -67,11 +67,14 @@ def batches():
     kw = dict(solver=ambient.RK4(), dt=0.01, progress=False)
     strict = ambient.simulate_batch(system, ctrl, x0s, ts, threshold=1e-12, **kw)
     loose = ambient.simulate_batch(system, ctrl, x0s[[1, 3]], ts, threshold=10.0, **kw)
-    return strict, loose
+    # An adaptive re-run with too few steps: it verifies nothing.
+    short = ambient.simulate_batch(system, ctrl, x0s[[2]], ts, threshold=10.0, max_steps=3,
+                                   progress=False)  # fmt: skip
+    return strict, loose, short
 
 
 def test_an_adaptive_rerun_replaces_only_its_rows(batches):
-    strict, loose = batches
+    strict, loose, _ = batches
     assert not strict.converged.any() and loose.converged.all()
     rows = np.array([1, 3])
     out = M.outcome(strict, loose, rows, offset="err_R")
@@ -81,6 +84,17 @@ def test_an_adaptive_rerun_replaces_only_its_rows(batches):
     np.testing.assert_array_equal(out.status[rows], loose.status)
     np.testing.assert_array_equal(out.t_recovered[rows], loose.t_converged)
     np.testing.assert_array_equal(out.final_err_x[[0, 2]], strict.final_metrics["err_R"][[0, 2]])
+    assert not out.unverified.any()
     none = M.outcome(strict, None, np.array([], dtype=int), offset="err_R")
     np.testing.assert_array_equal(none.recovered, strict.converged)
     assert not none.artefact.any()
+
+
+def test_a_rerun_out_of_steps_keeps_rk4s_result_and_counts_as_unverified(batches):
+    strict, _, short = batches
+    assert list(short.status) == ["max_steps"]
+    out = M.outcome(strict, short, np.array([2]), offset="err_R")
+    np.testing.assert_array_equal(out.unverified, [False, False, True, False])
+    np.testing.assert_array_equal(out.status, strict.status)
+    np.testing.assert_array_equal(out.recovered, strict.converged)
+    assert not out.artefact.any()

@@ -11,10 +11,12 @@ recovery time. The peak rotor thrust is the largest commanded rotor thrust ``max
 over the save times (before any limits).
 
 **Fixed steps verified.** Every trajectory that does not recover on RK4 runs again on adaptive
-Tsit5 (``rtol = 1e-8``, ``atol = 1e-10``); one that recovers there was an artefact of the fixed
+Tsit5 (``rtol = 1e-8``, ``atol = 1e-10``, at most ``VERIFY_STEPS`` times RK4's steps); one that
+recovers there was an artefact of the fixed
 step and counts as recovered (the ``rk4_artefacts`` column), and its status is the adaptive
-run's. A status ``max_steps`` on the adaptive run is an integrator failure, reported apart from
-the controller's failures (``not_converged``, ``diverged``, ``non_finite``).
+run's. A re-run that runs out of steps verifies nothing: the trajectory keeps RK4's status and
+counts as an integrator failure (its own column), apart from the controller's failures
+(``not_converged``, ``diverged``, ``non_finite``).
 
 **Bins and pairs.** The initial tilt (the angle between the body axis ``R e3`` and ``e3``) is
 binned with edges ``TILT_BINS``, at which a Haar-uniform attitude falls in each of the five bins
@@ -65,6 +67,9 @@ TILT_BINS = np.degrees(np.arccos(1.0 - 2.0 * np.arange(6) / 5.0))
 YAW_BINS = np.arange(0.0, 181.0, 45.0)
 #: Tolerances of the adaptive re-run of the trajectories RK4 does not recover.
 VERIFY_RTOL, VERIFY_ATOL = 1e-8, 1e-10
+#: The adaptive re-run may take this many times RK4's steps; a run that needs more (a vehicle
+#: tumbling on clipped rotors takes tiny steps) is an integrator failure.
+VERIFY_STEPS = 10
 RATE_RADIUS = 1.0
 #: Thrust-to-weight 2: each rotor gives at most half the hover weight.
 F_MAX = LEE_MASS * GRAVITY / 2
@@ -162,7 +167,8 @@ STATUSES = tuple(str(st) for st in Status if st is not Status.SUCCESS)
 class MonteCarloRow:
     """One controller in one scenario. ``recovered`` counts the RK4 recoveries and the
     adaptive re-run's (``rk4_artefacts`` of them); ``statuses`` counts every final status
-    (``STATUSES``; they add up to ``n``), ``integrator_failures`` the ``max_steps`` among them.
+    (``STATUSES``; they add up to ``n``), ``integrator_failures`` the RK4 failures whose
+    adaptive re-run ran out of steps (their status stays RK4's).
     Fractions with 95% Wilson intervals; the recovery time is over recovered trajectories, the
     peak thrust and the final position offset (median ``|x - x_d|`` at ``t1``) over those that
     did not diverge, as medians with 95% distribution-free intervals."""
@@ -195,34 +201,39 @@ class MonteCarloRow:
 @dataclasses.dataclass(frozen=True)
 class Outcome:
     """Per trajectory, after the adaptive re-run of RK4's failures: ``recovered`` (bool),
-    ``status`` (names), ``t_recovered`` (``nan`` if not), ``final_err_x``, and ``artefact``
-    (recovered only on the re-run)."""
+    ``status`` (names), ``t_recovered`` (``nan`` if not), ``final_err_x``, ``artefact``
+    (recovered only on the re-run) and ``unverified`` (the re-run ran out of steps)."""
 
     recovered: np.ndarray
     status: np.ndarray
     t_recovered: np.ndarray
     final_err_x: np.ndarray
     artefact: np.ndarray
+    unverified: np.ndarray
 
 
 def outcome(
     rk4: BatchResult, rerun: BatchResult | None, rerun_rows: np.ndarray, *, offset: str = "err_x"
 ) -> Outcome:
     """Combine the RK4 batch with the adaptive re-run of its rows ``rerun_rows`` (``None``:
-    no re-run). ``offset``: the final metric kept as ``final_err_x``."""
+    no re-run). A re-run that ends ``max_steps`` verifies nothing: its row keeps RK4's result
+    and is marked ``unverified``. ``offset``: the final metric kept as ``final_err_x``."""
     recovered = np.asarray(rk4.converged).copy()
     status = np.asarray(rk4.status).astype(object)
     t_rec = np.asarray(rk4.t_converged, dtype=float).copy()
     err = np.asarray(rk4.final_metrics[offset], dtype=float).copy()
     artefact = np.zeros(len(rk4), dtype=bool)
+    unverified = np.zeros(len(rk4), dtype=bool)
     if rerun is not None:
         k = len(rerun_rows)
-        artefact[rerun_rows] = np.asarray(rerun.converged)[:k]
-        recovered[rerun_rows] = np.asarray(rerun.converged)[:k]
-        status[rerun_rows] = np.asarray(rerun.status)[:k]
-        t_rec[rerun_rows] = np.asarray(rerun.t_converged)[:k]
-        err[rerun_rows] = np.asarray(rerun.final_metrics[offset])[:k]
-    return Outcome(recovered, status.astype(str), t_rec, err, artefact)
+        done = np.asarray(rerun.status)[:k] != "max_steps"
+        rows, unverified[rerun_rows[~done]] = rerun_rows[done], True
+        artefact[rows] = np.asarray(rerun.converged)[:k][done]
+        recovered[rows] = np.asarray(rerun.converged)[:k][done]
+        status[rows] = np.asarray(rerun.status)[:k][done]
+        t_rec[rows] = np.asarray(rerun.t_converged)[:k][done]
+        err[rows] = np.asarray(rerun.final_metrics[offset])[:k][done]
+    return Outcome(recovered, status.astype(str), t_rec, err, artefact, unverified)
 
 
 def summarize(scenario: str, controller: str, result: BatchResult, out: Outcome) -> MonteCarloRow:
@@ -243,7 +254,7 @@ def summarize(scenario: str, controller: str, result: BatchResult, out: Outcome)
         recovered=k / n,
         recovered_ci=binomial_interval(k, n),
         rk4_artefacts=int(out.artefact.sum()),
-        integrator_failures=statuses["max_steps"],
+        integrator_failures=int(out.unverified.sum()),
         statuses=statuses,
         time_median=t_med,
         time_ci=(t_lo, t_hi),
@@ -396,7 +407,8 @@ def monte_carlo_comparison(
                 # compiles once per controller whatever the number of failures.
                 rerun = simulate_batch(
                     [plants[i] for i in rows_failed], ctrls[name], x0s[rows_failed], ts,
-                    rtol=VERIFY_RTOL, atol=VERIFY_ATOL, **common,
+                    rtol=VERIFY_RTOL, atol=VERIFY_ATOL,
+                    max_steps=VERIFY_STEPS * int(np.ceil(float(t1) / dt)), **common,
                 )  # fmt: skip
             out = outcome(res, rerun, rows_failed)
             results[(scenario, name)] = res
@@ -431,17 +443,19 @@ def markdown_table(mc: MonteCarloComparison) -> str:
     to ``n``; ``negative_thrust`` stays in the rows."""
     heads = " | ".join(STATUSES)
     lines = [
-        f"| scenario | controller | recovered (95% CI) | of which RK4 artefacts | {heads} "
+        f"| scenario | controller | recovered (95% CI) | of which RK4 artefacts "
+        f"| integrator failures | {heads} "
         "| median time to recover, s (95% CI) | median final \\|e_x\\|, m "
         "| median peak rotor thrust, N (95% CI) | max final \\|R^T R - I\\| |",
-        "|---|---|---|---:|" + "---:|" * len(STATUSES) + "---|---:|---|---:|",
+        "|---|---|---|---:|---:|" + "---:|" * len(STATUSES) + "---|---:|---|---:|",
     ]
     for r in mc.rows:
         t = "-" if not np.isfinite(r.time_median) else f"{r.time_median:.2f}"
         counts = " | ".join(str(r.statuses[k]) for k in STATUSES)
         lines.append(
             f"| {r.scenario} | {CONTROLLER_LABELS[r.controller]} | {r.recovered:.3f} "
-            f"{_ci(*r.recovered_ci, '.3f')} | {r.rk4_artefacts} | {counts} "
+            f"{_ci(*r.recovered_ci, '.3f')} | {r.rk4_artefacts} | {r.integrator_failures} "
+            f"| {counts} "
             f"| {t} {_ci(*r.time_ci, '.2f')} | {r.offset_median:.1e} "
             f"| {r.peak_median:.0f} {_ci(*r.peak_ci, '.0f')} | {r.drift_max:.1e} |"
         )
