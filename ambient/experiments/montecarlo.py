@@ -187,7 +187,7 @@ class MonteCarloRow:
     peak_ci: tuple[float, float]
     offset_median: float
     negative_thrust: float  # fraction that commands some rotor thrust < 0
-    drift_max: float  # largest final ||R^T R - I|| over trajectories that did not diverge
+    drift_max: float  # largest finite final ||R^T R - I|| over trajectories that did not diverge
 
     @property
     def diverged(self) -> float:
@@ -246,6 +246,7 @@ def summarize(scenario: str, controller: str, result: BatchResult, out: Outcome)
     p_med, p_lo, p_hi = median_interval(peak)
     neg = result.peak_input_metrics["rotor_below_zero"]
     drift = result.final_metrics["drift"][alive]
+    drift = drift[np.isfinite(drift)]  # a non_finite run has no final drift
     statuses = {name: int(np.sum(out.status == name)) for name in STATUSES}
     return MonteCarloRow(
         scenario=scenario,
