@@ -194,7 +194,7 @@ class LQRWeights(Parametrization):
         return spd(theta["q"], self.eps), spd(theta["r"], self.eps)
 
     def init(self, system, controller):
-        _state_feedback(controller)
+        state_feedback(controller, "LQRWeights")
         if self.diagonal:
             return {
                 "q": jnp.asarray(positive_inverse("Q", np.diag(self.Q0), self.eps)),
@@ -206,26 +206,39 @@ class LQRWeights(Parametrization):
         }
 
     def apply(self, theta, system, controller):
-        Q, R = self.weights(theta)
-        K = lqr_gain(self.A, self.B, Q, R)
-        return system, eqx.tree_at(lambda c: c.K, _state_feedback(controller), K)
+        return system, with_lqr_gain(
+            self.A, self.B, *self.weights(theta), controller, "LQRWeights"
+        )
 
     def check(self, system, controller):
-        c = _state_feedback(controller)
-        closed = np.linalg.eigvals(np.asarray(self.A - self.B @ c.K))
-        if np.any(closed.real >= 0):
-            raise GainConditionError(
-                f"The tuned LQR closed loop is not Hurwitz: eigenvalues {format_values(closed)}."
-            )
+        check_hurwitz(self.A, self.B, controller, "LQRWeights")
 
 
-def _state_feedback(controller) -> StateFeedback:
+def state_feedback(controller, who: str) -> StateFeedback:
+    """``controller`` if it is an [``ambient.StateFeedback``][ambient.StateFeedback] (what the LQR
+    parametrizations tune), else an ``ArgumentTypeError`` naming ``who``."""
     if not isinstance(controller, StateFeedback):
         raise ArgumentTypeError(
-            f"LQRWeights tunes the gain of an ambient.StateFeedback, got "
-            f"{type(controller).__name__}."
+            f"{who} tunes the gain of an ambient.StateFeedback, got {type(controller).__name__}."
         )
     return controller
+
+
+def with_lqr_gain(A, B, Q, R, controller, who: str) -> StateFeedback:
+    """``controller`` (a ``StateFeedback``) with its gain replaced by the differentiable LQR
+    gain of ``(A, B, Q, R)``."""
+    K = lqr_gain(A, B, Q, R)
+    return eqx.tree_at(lambda c: c.K, state_feedback(controller, who), K)
+
+
+def check_hurwitz(A, B, controller, who: str) -> None:
+    """``GainConditionError`` unless ``A - B K`` (``K`` the controller's gain) is Hurwitz."""
+    c = state_feedback(controller, who)
+    closed = np.linalg.eigvals(np.asarray(A - B @ c.K))
+    if np.any(closed.real >= 0):
+        raise GainConditionError(
+            f"The {who} closed loop is not Hurwitz: eigenvalues {format_values(closed)}."
+        )
 
 
 # -- the optimizer loop -------------------------------------------------------------------

@@ -20,11 +20,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._design.checks import weight_matrix
-from .._design.feedback import StateFeedback
-from .._design.lqr_grad import lqr_gain
 from .._errors import ArgumentTypeError, GainConditionError, ShapeError
-from .._tune.tune import Parametrization
-from .._validate import format_values
+from .._tune.tune import Parametrization, check_hurwitz, state_feedback, with_lqr_gain
 from .design import default_weights, hover_linearization
 from .lee import LeeController
 from .model import Quadrotor
@@ -90,31 +87,15 @@ class HoverLQRWeights(Parametrization):
         return Q, self.R0 + 0.5 * (dR + dR.T)
 
     def init(self, system, controller):
-        _state_feedback(controller)
+        state_feedback(controller, "HoverLQRWeights")
         return {"q": jnp.zeros(self.q0.shape), "r": jnp.zeros(self.R0.shape[0])}
 
     def apply(self, theta, system, controller):
         Q, R = self.weights(theta)
-        K = lqr_gain(self.A, self.B, Q, R)
-        return system, eqx.tree_at(lambda c: c.K, _state_feedback(controller), K)
+        return system, with_lqr_gain(self.A, self.B, Q, R, controller, "HoverLQRWeights")
 
     def check(self, system, controller):
-        c = _state_feedback(controller)
-        closed = np.linalg.eigvals(np.asarray(self.A - self.B @ c.K))
-        if np.any(closed.real >= 0):
-            raise GainConditionError(
-                f"The tuned hover LQR closed loop is not Hurwitz: eigenvalues "
-                f"{format_values(closed)}."
-            )
-
-
-def _state_feedback(controller) -> StateFeedback:
-    if not isinstance(controller, StateFeedback):
-        raise ArgumentTypeError(
-            f"HoverLQRWeights tunes the ambient.StateFeedback of hover_lqr, got "
-            f"{type(controller).__name__}."
-        )
-    return controller
+        check_hurwitz(self.A, self.B, controller, "HoverLQRWeights")
 
 
 class LeeGains(Parametrization):
