@@ -1,10 +1,12 @@
-"""Small dense solves written out in JAX operations, for model code that runs at every step.
+"""Small dense linear algebra written out in JAX operations, for code that runs at every step
+(the models' dynamics, the estimators' updates).
 
-XLA:CPU runs batched LAPACK (``jnp.linalg.solve`` on a batch of matrices, which ``vmap`` over
-plants that differ produces) on a shared thread pool. Two such computations in flight at once,
-as a sweep's two chunks are, were seen to wait on each other forever on a 2-core machine (every
-thread asleep, the quadrotor Monte-Carlo with one plant per trajectory). A 3x3 or 4x4 solve
-written out costs little more and batches as elementwise code does.
+XLA's CPU LAPACK calls (``solve``, ``cholesky``, ``svd``) run batched work on a shared thread
+pool. Inside a ``lax.scan`` under ``jax.vmap`` they were seen to wait on each other forever
+(every worker asleep in ``ParallelBatchMap``): the estimators under load, and the quadrotor
+Monte-Carlo with one plant per trajectory, whose two chunks in flight each solved a batch of
+allocation and inertia matrices. The matrices here are at most ``6 x 6``, so a solve written
+out costs little more, batches as elementwise code does and calls no LAPACK.
 """
 
 from __future__ import annotations
@@ -35,3 +37,46 @@ def solve(A, b) -> jax.Array:
         acc = sum((M[i, j] * x[j] for j in range(i + 1, n)), jnp.zeros((), M.dtype))
         x[i] = (M[i, n] - acc) / M[i, i]
     return jnp.stack(x)
+
+
+def spd_solve(A, B) -> jax.Array:
+    """``A^-1 B`` for a symmetric positive definite ``A`` (shape ``(n, n)``, small ``n``) and
+    ``B`` of shape ``(n,)`` or ``(n, k)``, by an unrolled Cholesky factorization."""
+    n = A.shape[0]
+    zero = jnp.zeros((), A.dtype)
+    L: list[list[jax.Array]] = [[zero] * n for _ in range(n)]
+    for j in range(n):
+        s = A[j, j] - sum((L[j][k] ** 2 for k in range(j)), jnp.zeros((), A.dtype))
+        L[j][j] = jnp.sqrt(s)
+        for i in range(j + 1, n):
+            t = A[i, j] - sum((L[i][k] * L[j][k] for k in range(j)), jnp.zeros((), A.dtype))
+            L[i][j] = t / L[j][j]
+    vec = B.ndim == 1
+    Y = B[:, None] if vec else B
+    z: list[jax.Array] = []
+    for i in range(n):  # L z = B
+        z.append((Y[i] - sum((L[i][k] * z[k] for k in range(i)), jnp.zeros_like(Y[i]))) / L[i][i])
+    x: list[jax.Array] = [jnp.zeros_like(Y[0])] * n
+    for i in reversed(range(n)):  # L^T x = z
+        acc = sum((L[k][i] * x[k] for k in range(i + 1, n)), jnp.zeros_like(Y[i]))
+        x[i] = (z[i] - acc) / L[i][i]
+    X = jnp.stack(x)
+    return X[:, 0] if vec else X
+
+
+def inverse_transpose3(M) -> jax.Array:
+    """``M^-T`` of a ``3 x 3`` matrix by cofactors: columns ``c2 x c3, c3 x c1, c1 x c2`` over
+    ``det M``."""
+    c1, c2, c3 = M[:, 0], M[:, 1], M[:, 2]
+    cof = jnp.stack([jnp.cross(c2, c3), jnp.cross(c3, c1), jnp.cross(c1, c2)], axis=1)
+    return cof / jnp.dot(c1, jnp.cross(c2, c3))
+
+
+def polar3(M, iterations: int = 6) -> jax.Array:
+    """The rotation nearest to ``M`` (near SO(3), ``det M > 0``) by Newton's polar iteration
+    ``X <- (X + X^-T) / 2``, which converges quadratically: six steps reach rounding from
+    ``||M^T M - I||`` up to about 0.5."""
+    X = M
+    for _ in range(iterations):
+        X = 0.5 * (X + inverse_transpose3(X))
+    return X

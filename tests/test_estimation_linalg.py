@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from ambient._estimation.linalg import polar3, spd_solve
+from ambient._linalg import polar3, spd_solve
 
 
 @pytest.mark.parametrize("n", [3, 6, 12])

@@ -41,10 +41,10 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
+from .._linalg import spd_solve
 from .._validate import positive_int
 from ..manifolds import so3
 from .base import AbstractAttitudeEstimator, EstimatorState, direction_noise, joseph_update
-from .linalg import spd_solve
 from .observer import rk4_step
 from .process import AttitudeKinematics
 from .sensors import SensorModel

@@ -9,9 +9,9 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
+from .._linalg import spd_solve
 from ..manifolds import so3
 from .base import AbstractAttitudeEstimator, EstimatorState, direction_noise, joseph_update
-from .linalg import spd_solve
 from .sensors import SensorModel
 
 

@@ -24,13 +24,13 @@ from scipy.stats import chi2
 
 from .._estimation.base import AbstractAttitudeEstimator
 from .._estimation.ekf import AmbientEKF
-from .._estimation.linalg import polar3, spd_solve
 from .._estimation.mahony import Mahony
 from .._estimation.mekf import MEKF
 from .._estimation.observer import AmbientObserver
 from .._estimation.scenarios import DEG, Scenario, benchmark, bias_scenario, large_error_scenario
 from .._estimation.sensors import SensorModel, benchmark_sensors
 from .._files import writing
+from .._linalg import polar3, spd_solve
 from .._validate import positive_int
 from ..manifolds import so3
 
