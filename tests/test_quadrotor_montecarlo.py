@@ -27,8 +27,9 @@ def test_tilt_bins_hold_a_fifth_of_uniform_attitudes_each():
     counts = np.histogram(tilt, bins=M.TILT_BINS)[0] / len(tilt)
     np.testing.assert_allclose(counts, 0.2, atol=0.012)  # 4 sigma at n = 20,000
     assert M.TILT_BINS[0] == 0.0 and M.TILT_BINS[-1] == pytest.approx(180.0)
-    # At the default n = 500, the expected count is 100 a bin, and 50 is 5.6 sigma below it.
-    assert 500 * 0.2 - 5 * math.sqrt(500 * 0.2 * 0.8) > 50
+    # The study's own default sample (n = 500, seed 0) puts at least 50 states in every bin.
+    tilt, _ = M.tilt_and_yaw(M.sample_initial_states(0, 500))
+    assert np.histogram(tilt, bins=M.TILT_BINS)[0].min() >= 50
 
 
 def test_tilt_and_yaw_of_known_rotations():
