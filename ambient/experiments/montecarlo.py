@@ -226,8 +226,9 @@ def outcome(
     unverified = np.zeros(len(rk4), dtype=bool)
     if rerun is not None:
         k = len(rerun_rows)
-        done = np.asarray(rerun.status)[:k] != "max_steps"
-        rows, unverified[rerun_rows[~done]] = rerun_rows[done], True
+        done = np.asarray(rerun.status)[:k] != "max_steps"  # a re-run that finished
+        unverified[rerun_rows[~done]] = True
+        rows = rerun_rows[done]
         artefact[rows] = np.asarray(rerun.converged)[:k][done]
         recovered[rows] = np.asarray(rerun.converged)[:k][done]
         status[rows] = np.asarray(rerun.status)[:k][done]
@@ -294,16 +295,10 @@ def recovered_by_angle(result: BatchResult, bins=ANGLE_BINS) -> np.ndarray:
 def tilt_and_yaw(x0s) -> tuple[np.ndarray, np.ndarray]:
     """The initial tilt (angle from ``R e3`` to ``e3``) and ``|yaw|`` (``atan2(R_21, R_11)``)
     in degrees, shapes ``(N,)``, of quadrotor states ``x0s`` (shape ``(N, 18)``)."""
-    R = unpack_state_batch(np.asarray(x0s))
+    R = np.asarray(x0s)[:, LAYOUT.slice("R")].reshape(-1, 3, 3)
     tilt = np.degrees(np.arccos(np.clip(R[:, 2, 2], -1.0, 1.0)))
     yaw = np.abs(np.degrees(np.arctan2(R[:, 1, 0], R[:, 0, 0])))
     return tilt, yaw
-
-
-def unpack_state_batch(x0s: np.ndarray) -> np.ndarray:
-    """The attitudes ``R``, shape ``(N, 3, 3)``, of states of shape ``(N, 18)``."""
-    sl = LAYOUT.slice("R")
-    return x0s[:, sl].reshape(-1, 3, 3)
 
 
 def paired_comparison(a: np.ndarray, b: np.ndarray) -> dict:

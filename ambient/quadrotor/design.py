@@ -45,6 +45,11 @@ def vehicle_time_scale(quadrotor: Quadrotor) -> float:
     return float(np.sqrt(J / (float(quadrotor.arm) * hover_rotor)))
 
 
+def _position_excursion(quadrotor: Quadrotor) -> float:
+    # Bryson's acceptable position error: two thirds of the arm.
+    return 2.0 * float(quadrotor.arm) / 3.0
+
+
 def default_weights(
     quadrotor: Quadrotor,
     *,
@@ -79,7 +84,7 @@ def default_weights(
     tau = vehicle_time_scale(quadrotor)
     hover_rotor = float(quadrotor.mass) * float(quadrotor.gravity) / 4.0
     if position is None:
-        position = 2.0 * float(quadrotor.arm) / 3.0
+        position = _position_excursion(quadrotor)
     if velocity is None:
         velocity = position / tau
     if rate is None:
@@ -164,7 +169,7 @@ def hover_lqi(
     lin = hover_linearization(quadrotor, position, yaw)
     Q0, R0 = default_weights(quadrotor)
     if Q_i is None:
-        excursion = 5.0 * vehicle_time_scale(quadrotor) * (2.0 * float(quadrotor.arm) / 3.0)
+        excursion = 5.0 * vehicle_time_scale(quadrotor) * _position_excursion(quadrotor)
         Q_i = np.eye(3) / excursion**2
     C = np.zeros((3, LAYOUT.size))
     C[:, LAYOUT.slice("x")] = np.eye(3)
