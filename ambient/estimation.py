@@ -8,9 +8,17 @@ from ._estimation.base import AbstractAttitudeEstimator as AbstractAttitudeEstim
 from ._estimation.base import Estimates as Estimates
 from ._estimation.base import EstimatorState as EstimatorState
 from ._estimation.ekf import AmbientEKF as AmbientEKF
+from ._estimation.ekf import correction_flow as correction_flow
 from ._estimation.ekf import tangent_basis as tangent_basis
 from ._estimation.mahony import Mahony as Mahony
 from ._estimation.mekf import MEKF as MEKF
+from ._estimation.navigation import NavigationData as NavigationData
+from ._estimation.navigation import NavigationEKF as NavigationEKF
+from ._estimation.navigation import NavigationEstimates as NavigationEstimates
+from ._estimation.navigation import NavigationKinematics as NavigationKinematics
+from ._estimation.navigation import NavigationSensors as NavigationSensors
+from ._estimation.navigation import NavigationState as NavigationState
+from ._estimation.navigation import check_navigation_data as check_navigation_data
 from ._estimation.observer import AmbientObserver as AmbientObserver
 from ._estimation.observer import ObserverDesign as ObserverDesign
 from ._estimation.observer import design_observer as design_observer

@@ -56,6 +56,17 @@ def tangent_basis(R) -> jax.Array:
     return jax.jacfwd(lambda th: (R @ so3.exp(th)).reshape(9))(jnp.zeros(3))
 
 
+def correction_flow(theta, substeps: int) -> jax.Array:
+    """The time-1 flow of ``dR/ds = R hat(theta)`` from ``R = I`` by ``substeps`` classical RK4
+    steps, shape ``(3, 3)`` ([``AmbientEKF.correction_flow``][ambient.estimation.AmbientEKF.correction_flow])."""
+    h = 1.0 / substeps
+
+    def body(_, M):
+        return rk4_step(lambda X, w: X @ so3.hat(w), M, theta, h)
+
+    return jax.lax.fori_loop(0, substeps, body, jnp.eye(3, dtype=theta.dtype))
+
+
 class AmbientEKF(AbstractAttitudeEstimator):
     """An EKF on the ambient state ``x = (vec R_hat[, b_hat])`` (module docstring).
 
@@ -151,12 +162,7 @@ class AmbientEKF(AbstractAttitudeEstimator):
         ``update_substeps`` classical RK4 steps, shape ``(3, 3)``. The field is linear in ``R``,
         so its flow from any ``R`` is ``R M(theta)``; it is tangent to SO(3) on SO(3), so ``M``
         is a rotation up to RK4's error, ``||M^T M - I|| ~ |theta|^6 / (72 n^5)``."""
-        h = 1.0 / self.update_substeps
-
-        def body(_, M):
-            return rk4_step(lambda X, w: X @ so3.hat(w), M, theta, h)
-
-        return jax.lax.fori_loop(0, self.update_substeps, body, jnp.eye(3, dtype=theta.dtype))
+        return correction_flow(theta, self.update_substeps)
 
     def attitude_covariance(self, state: EstimatorState) -> jax.Array:
         """The tangent block of ``P`` in the body-frame error: ``T^+ P_RR T^+T`` with
