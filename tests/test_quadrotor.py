@@ -418,3 +418,63 @@ def test_an_x_layout_with_full_inertia_and_a_thrust_floor():
 def test_bad_rotor_geometry_is_refused_by_name(kw, error, match):
     with pytest.raises(error, match=match):
         Q.Quadrotor(**kw)
+
+
+def _off_so3(R, d, seed):
+    # R (I + S) with S symmetric, scaled so that ||(I + S)^2 - I|| = d: drift d off SO(3),
+    # polar factor R.
+    S = np.random.default_rng(seed).standard_normal((3, 3))
+    S = (S + S.T) / 2
+    S *= d / np.linalg.norm((np.eye(3) + S) @ (np.eye(3) + S) - np.eye(3))
+    for _ in range(30):  # fixed point: the scale above is linear only to first order
+        P = np.eye(3) + S
+        S *= d / np.linalg.norm(P @ P - np.eye(3))
+    return R @ (np.eye(3) + S)
+
+
+@pytest.mark.parametrize("deg", [0.0, 40.0, 120.0, 179.0])
+def test_angle_metric_is_defined_off_so3_within_the_nearest_rotations_bound(deg):
+    from scipy.spatial.transform import Rotation
+
+    R0 = Rotation.from_rotvec([0.3, -0.2, 0.9]).as_matrix()
+    Rn = R0 @ Rotation.from_rotvec(np.radians(deg) * np.array([0.6, 0.0, 0.8])).as_matrix()
+    d = 1e-3
+    R = _off_so3(Rn, d, seed=int(deg))
+    np.testing.assert_allclose(np.linalg.norm(R.T @ R - np.eye(3)), d, rtol=1e-9)
+    # The nearest rotation by NumPy's SVD, its angle to R0 by SciPy.
+    u, _, vt = np.linalg.svd(R)
+    nearest = Rotation.from_matrix(R0.T @ (u @ vt)).magnitude()
+    assert nearest == pytest.approx(np.radians(deg), abs=1e-9)
+    bound = np.arcsin(np.sqrt(5) / 2 * d)  # the metrics docstring's bound
+    q = Q.Quadrotor()
+    z = np.zeros(3)
+    x = np.asarray(Q.pack_state(z, z, jnp.asarray(R), z))
+    x_ref = np.asarray(Q.pack_state(z, z, jnp.asarray(R0), z))
+    for got in (
+        q.metrics(x, x_ref)["angle_R"],
+        jax.jit(lambda a, b: q.metrics(a, b))(x, x_ref)["angle_R"],
+    ):
+        assert np.isfinite(float(got))
+        assert abs(float(got) - nearest) <= bound
+
+
+def test_default_metric_cost_is_finite_off_so3():
+    # The default running cost of MonteCarloCost squares every metric, angle_R included: traced
+    # off SO(3) it was NaN (so3.geodesic_distance's tolerance), and so was its gradient.
+    q = Q.Quadrotor()
+    cost = ambient.QuadraticMetricCost(q, 0.1)
+    z = np.zeros(3)
+    R0 = np.eye(3)
+    R = _off_so3(ambient.so3.exp(jnp.array([0.2, 0.1, -0.3])), 1e-3, seed=5)
+    x = jnp.asarray(Q.pack_state(z, z, jnp.asarray(R), z))
+    x_ref = jnp.asarray(Q.pack_state(z, z, jnp.asarray(R0), z))
+    u = jnp.array([M * G, 0.0, 0.0, 0.0])
+    value, grad = jax.jit(jax.value_and_grad(cost, argnums=1))(0.0, x, u, x_ref, u)
+    m = {k: float(v) for k, v in q.metrics(x, x_ref).items()}
+    assert float(value) == pytest.approx(sum(v**2 for v in m.values()), rel=1e-12)
+    assert np.all(np.isfinite(np.asarray(grad)))
+    # d/dR of angle_R^2 against central differences along one entry.
+    h = 1e-6
+    e = jnp.zeros(18).at[7].set(h)
+    fd = (cost(0.0, x + e, u, x_ref, u) - cost(0.0, x - e, u, x_ref, u)) / (2 * h)
+    assert float(grad[7]) == pytest.approx(float(fd), rel=1e-5)

@@ -7,7 +7,10 @@ with ``b1_d = e1``. It runs through [``ambient.simulate_batch``][] (fixed-step R
 ``dt = 0.005``, ``t`` in ``[0, 10]``, saved every 0.01 s). A trajectory has *recovered* when
 its position error ``|x - x_d|`` (m), its geodesic attitude angle to ``R_d`` (rad) and its rate
 ``|Omega|`` (rad/s) are all at or below 0.02 from some save time to the end; that time is its
-recovery time. The peak rotor thrust is the largest commanded rotor thrust ``max_i (A^-1 u)_i``
+recovery time. The attitude angle is measured off SO(3) too (the formula's value, within
+``arcsin(sqrt(5) d / 2)`` of the nearest rotation's angle at drift ``d``:
+[``Quadrotor.metrics``][ambient.quadrotor.Quadrotor.metrics]), so a run that drifts (``k_e = 0``
+on RK4) is judged on its errors, not failed by a NaN. The peak rotor thrust is the largest commanded rotor thrust ``max_i (A^-1 u)_i``
 over the save times (before any limits).
 
 **Fixed steps verified.** Every trajectory that does not recover on RK4 runs again on adaptive

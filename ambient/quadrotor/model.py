@@ -208,14 +208,23 @@ class Quadrotor(AbstractSystem):
         """Errors of ``x`` against ``x_ref``: ``err_x = |x - x_ref|``, ``err_v``,
         ``err_R = |e_R|`` with Lee's ``e_R = vee(R_ref^T R - R^T R_ref) / 2`` (``= sin`` of the
         attitude angle, so 0 at 180 degrees too), ``angle_R`` (the geodesic angle, rad),
-        ``err_Omega`` and the drift ``||R^T R - I||``."""
+        ``err_Omega`` and the drift ``||R^T R - I||``.
+
+        ``angle_R`` is the formula's value ``atan2(|vee(A)|, (tr A - 1) / 2)``, ``A = R_ref^T R``
+        ([``so3.geodesic_distance``][ambient.so3.geodesic_distance] with ``tol=None``), defined
+        for every ``R``, not only rotations: a state that has drifted off SO(3) (``k_e = 0``,
+        fixed steps) is measured, not NaN. For ``R`` at drift ``d = ||R^T R - I||`` (with
+        ``det R > 0``) it is within ``arcsin(min(1, sqrt(5) d / 2))`` of the angle to the
+        nearest rotation (the polar factor of ``R``): with ``R = Q P``, ``||P - I|| <= d``, and
+        the trace and ``vee`` move the point ``(sin, cos)`` of that angle by at most
+        ``sqrt(3/4 + 1/2) d``."""
         p, v, R, Omega = unpack_state(x)
         p0, v0, R0, Omega0 = unpack_state(x_ref)
         return {
             "err_x": safe_norm(p - p0),
             "err_v": safe_norm(v - v0),
             "err_R": safe_norm(attitude_error(R, R0)),
-            "angle_R": so3.geodesic_distance(R0, R),
+            "angle_R": so3.geodesic_distance(R0, R, tol=None),
             "err_Omega": safe_norm(Omega - Omega0),
             "drift": so3.orthogonality_error(R),
         }
