@@ -23,6 +23,7 @@ from ._estimation.observer import AmbientObserver as AmbientObserver
 from ._estimation.observer import ObserverDesign as ObserverDesign
 from ._estimation.observer import design_observer as design_observer
 from ._estimation.observer import rk4_step as rk4_step
+from ._estimation.output_feedback import NavigationFeedback as NavigationFeedback
 from ._estimation.output_feedback import OutputFeedback as OutputFeedback
 from ._estimation.process import AttitudeErrorSystem as AttitudeErrorSystem
 from ._estimation.process import AttitudeKinematics as AttitudeKinematics

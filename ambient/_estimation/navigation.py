@@ -32,6 +32,7 @@ yaw. Without one the yaw error grows with the gyro's noise.
 
 from __future__ import annotations
 
+import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -41,6 +42,7 @@ from .._core.layout import Component, StateLayout
 from .._core.system import AbstractSystem
 from .._errors import ArgumentTypeError, NonFiniteError, SampleRateError, ShapeError
 from .._linalg import spd_solve
+from .._simulation.solvers import RK4
 from .._validate import (
     check_finite,
     check_shape,
@@ -54,7 +56,6 @@ from ..manifolds import so3
 from ..manifolds.so3_constraint import SO3Constraint, check_gain
 from .base import direction_noise, joseph_update
 from .ekf import correction_flow, tangent_basis
-from .observer import rk4_step
 from .sensors import SensorModel, check_initial_estimate
 
 
@@ -178,8 +179,9 @@ class NavigationSensors(eqx.Module):
 
 
 class NavigationData(eqx.Module):
-    """Samples at ``t_k = k dt``, ``k = 0..N``: ``imu`` ``(N+1, 6)`` (gyro, then specific
-    force), ``outputs`` ``(N+1, 3 + 3p)`` (position fix, then the directions)."""
+    """Samples at ``t_k = k dt``, ``k = 0..N``: ``imu`` ``(N+1, 6)`` (the gyro's rate at
+    ``t_k``, then the accelerometer's mean specific force over ``(t_{k-1}, t_k]``; row 0's is
+    not used), ``outputs`` ``(N+1, 3 + 3p)`` (position fix, then the directions)."""
 
     imu: jax.Array
     outputs: jax.Array
@@ -207,11 +209,13 @@ class NavigationEstimates(eqx.Module):
 class NavigationEKF(eqx.Module):
     """The ambient EKF on ``(p, v, vec R_hat[, b_hat])`` (module docstring).
 
-    **Propagation** with the previous IMU sample ``w = (omega_m, a_m)``: ``x- = Phi(x, w)``,
-    one classical RK4 step of ``dt`` of the process model's
-    [``vector_field``][ambient.AbstractSystem.vector_field]; ``F = dPhi/dx``,
-    ``G = dPhi/dw`` by autodiff; ``P- = F P F^T + G Q_imu G^T`` (+ ``bias_walk_std^2 dt`` on
-    the bias).
+    **Propagation** with the IMU samples at both ends of the period, ``w0`` and ``w1`` (gyro,
+    then specific force): ``x- = Phi(x, w0, w1)``, one classical RK4 step of ``dt`` of the
+    process model's [``vector_field``][ambient.AbstractSystem.vector_field] with the gyro
+    linear between the two samples and the specific force ``w1``'s
+    ([``propagate``][ambient.estimation.NavigationEKF.propagate]); ``F``, ``G0``, ``G1`` its
+    Jacobians by autodiff; ``P- = F P F^T + G0 Q_imu G0^T + G1 Q_imu G1^T`` (+
+    ``bias_walk_std^2 dt`` on the bias).
 
     **Update** with the current position fix and directions, ``h(x) = (p, (R^T a_i)_i)``,
     ``H = dh/dx`` by autodiff; the correction ``K nu`` read in the error coordinates by the
@@ -301,17 +305,34 @@ class NavigationEKF(eqx.Module):
         _, P = check_initial_estimate(self.layout.unpack(x0)["R"], P0, dim=self.error_dim)
         return x0, jnp.asarray(P)
 
-    def step(self, state: NavigationState, imu_prev, outputs) -> NavigationState:
-        """One sample period: propagate with ``imu_prev`` (shape ``(6,)``), then correct with
-        ``outputs`` (shape ``(3 + 3p,)``)."""
+    def propagate(self, x, imu_prev, imu) -> jax.Array:
+        """One classical RK4 step of ``dt`` of the process model from ``x`` (shape ``(n,)``),
+        the gyro linear between its samples ``imu_prev[:3]`` and ``imu[:3]`` at both ends of
+        the period, the specific force ``imu[3:]`` (the accelerometer's mean over the period, a
+        delta-velocity over ``dt``) held."""
+        dt = self.sensors.dt
+
+        def field(t, y, args):
+            w0, w1 = args
+            w = w0[:3] + (t / dt) * (w1[:3] - w0[:3])
+            return self.process.vector_field(y, jnp.concatenate([w, w1[3:]]))
+
+        term = diffrax.ODETerm(field)
+        args = (imu_prev, imu)
+        y1, *_ = RK4().step(term, 0.0, dt, x, args, field(0.0, x, args), False)
+        return y1
+
+    def step(self, state: NavigationState, imu_prev, imu, outputs) -> NavigationState:
+        """One sample period: propagate with the IMU samples at its start and end
+        (``imu_prev``, ``imu``, shape ``(6,)`` each: gyro, then specific force; only the end's
+        specific force is used), then correct with ``outputs`` (shape ``(3 + 3p,)``)."""
         dt, s = self.sensors.dt, self.sensors
-
-        def flow(x, w):
-            return rk4_step(self.process.vector_field, x, w, dt)
-
-        x_pred = flow(state.x, imu_prev)
-        F, G = jax.jacfwd(flow, argnums=(0, 1))(state.x, imu_prev)
-        P = F @ state.P @ F.T + G @ s.imu_noise() @ G.T
+        x_pred = self.propagate(state.x, imu_prev, imu)
+        F, G0, G1 = jax.jacfwd(self.propagate, argnums=(0, 1, 2))(state.x, imu_prev, imu)
+        # each sample's noise enters the two periods it bounds; the filter treats the
+        # periods' noise as independent (the usual approximation), the sum of both ends'
+        Q = s.imu_noise()
+        P = F @ state.P @ F.T + G0 @ Q @ G0.T + G1 @ Q @ G1.T
         if self.estimate_bias:
             P = P.at[15:, 15:].add(s.directions.bias_walk_std**2 * dt * jnp.eye(3))
         H = jax.jacfwd(self.measurement)(x_pred)
@@ -420,7 +441,7 @@ def _run(ekf: NavigationEKF, data: NavigationData, x0_hat, P0) -> NavigationEsti
         s = ekf.step(s, *inputs)
         return s, record(s)
 
-    _, hist = jax.lax.scan(body, s0, (data.imu[:-1], data.outputs[1:]))
+    _, hist = jax.lax.scan(body, s0, (data.imu[:-1], data.imu[1:], data.outputs[1:]))
     first = record(s0)
     xs, P, drift = (jnp.concatenate([f[None], h]) for f, h in zip(first, hist, strict=True))
     return NavigationEstimates(xs, P, drift)

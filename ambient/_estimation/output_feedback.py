@@ -21,6 +21,8 @@ the same initial state draws the same noise: the same trajectory.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -34,6 +36,7 @@ from .._errors import ArgumentError, ArgumentTypeError, SampleRateError
 from .._validate import describe, positive_number
 from ..manifolds import so3
 from .base import DEFAULT_P0_STD, AbstractAttitudeEstimator, EstimatorState
+from .navigation import NavigationEKF, NavigationSensors, NavigationState
 from .sensors import SensorModel, check_initial_estimate, direction_samples
 
 
@@ -49,6 +52,17 @@ def _key_data(key) -> jax.Array:
             f"{describe(key)}."
         )
     return key
+
+
+def _row_key(key, x0) -> jax.Array:
+    words = jax.lax.bitcast_convert_type(jnp.asarray(x0, jnp.float64), jnp.uint32)
+    key = jax.lax.fori_loop(
+        0,
+        words.size,
+        lambda i, k: jax.random.fold_in(k, words.reshape(-1)[i]),
+        jax.random.wrap_key_data(key),
+    )
+    return jax.random.key_data(key)
 
 
 def _check_parts(system, controller, estimator, sensors, rate, rotation, angular_velocity):
@@ -216,14 +230,7 @@ class OutputFeedback(AbstractSampledController):
     def row_key(self, x0) -> jax.Array:
         """The noise key of the trajectory from ``x0`` (shape ``(n,)``): ``key`` folded with
         each 32-bit word of ``x0``, as key data (uint32, shape ``(2,)``)."""
-        words = jax.lax.bitcast_convert_type(jnp.asarray(x0, jnp.float64), jnp.uint32)
-        key = jax.lax.fori_loop(
-            0,
-            words.size,
-            lambda i, k: jax.random.fold_in(k, words.reshape(-1)[i]),
-            jax.random.wrap_key_data(self.key),
-        )
-        return jax.random.key_data(key)
+        return _row_key(self.key, x0)
 
     def discrete_update(self, t, x, z):
         k, key, est_flat, gyro_prev, _, _, zc = self._split(z)
@@ -259,6 +266,233 @@ class OutputFeedback(AbstractSampledController):
         u = self.controller(t, x_hat, zc)
         key_f = key.astype(jnp.float64)
         return jnp.concatenate([(k + 1)[None], key_f, est_flat, gyro, x_hat, u, zc])
+
+    def __call__(self, t, x, z):
+        return self._split(z)[5]
+
+    def state_rate(self, t, x, z):
+        xhat, zc = self._split(z)[4], self._split(z)[6]
+        held = jnp.zeros(z.shape[0] - zc.shape[0])
+        return jnp.concatenate([held, self.controller.state_rate(t, xhat, zc)])
+
+    def reference(self, t):
+        return self.controller.reference(t)
+
+
+def _check_navigation_parts(system, controller, estimator, sensors, specific_force, names):
+    """Raise unless the parts of a navigation loop fit together (``NavigationFeedback``)."""
+    for obj, kind, name in (
+        (system, AbstractSystem, "system"),
+        (controller, AbstractController, "controller"),
+        (sensors, NavigationSensors, "sensors"),
+    ):
+        if not isinstance(obj, kind):
+            raise ArgumentTypeError(
+                f"{name} must be an ambient {kind.__name__}, got {describe(obj)}."
+            )
+    if estimator is not None and not isinstance(estimator, NavigationEKF):
+        raise ArgumentTypeError(
+            f"estimator must be an ambient.estimation.NavigationEKF or None, got "
+            f"{describe(estimator)}."
+        )
+    if not callable(specific_force):
+        raise ArgumentTypeError(
+            "specific_force must be a function (x, u) -> the accelerometer's specific force "
+            f"in the body frame, shape (3,), e.g. Quadrotor().specific_force; got "
+            f"{describe(specific_force)}."
+        )
+    layout = system.layout
+    sizes = dict(zip(names, (3, 3, 9, 3), strict=True))
+    for name, size in sizes.items():
+        if name not in layout.names or layout.component(name).size != size:
+            raise ArgumentTypeError(
+                "navigation feedback reads a position, a velocity (3,), a rotation (3, 3) and "
+                f"an angular velocity (3,) named {names} from the plant's state, but "
+                f"{layout.describe()} Name them with position=..., velocity=..., "
+                "rotation=..., angular_velocity=..."
+            )
+    if estimator is not None and not np.isclose(estimator.sensors.dt, sensors.dt, rtol=1e-12):
+        raise SampleRateError(
+            f"the estimator was built for dt = {estimator.sensors.dt!r} s but the sensors "
+            f"are sampled every {sensors.dt!r} s; build both with the same dt."
+        )
+    if sensors.directions.bias == "random_walk":
+        raise ArgumentError(
+            "navigation feedback draws a 'zero' or 'constant' gyro bias; a random-walk bias "
+            "is not supported in the loop yet (use bias='constant')."
+        )
+
+
+class NavigationFeedback(AbstractSampledController):
+    """``controller`` closed on a [``NavigationEKF``][ambient.estimation.NavigationEKF]'s
+    position, velocity and attitude estimates from an IMU, a position fix and direction
+    sensors sampled every ``sensors.dt``: the sibling of
+    [``OutputFeedback``][ambient.estimation.OutputFeedback] for a plant whose position and
+    velocity are estimated too.
+
+    Every sample ``t_k`` it reads the plant state through the plant's layout and draws the gyro
+    ``Omega + b + n``, the accelerometer ``specific_force(x, u_{k-1}) + n`` (the specific force
+    of the input held over the last period: under the zero-order hold, its mean over that
+    period for a plant whose specific force depends on the input only, as a quadrotor's), the
+    position fix and the directions; steps the filter over the period (the gyro samples at
+    both ends, this accelerometer sample), and holds ``u_k = controller(t_k, x_hat_k, z_c)``.
+    ``x_hat`` is the sampled state with the position, velocity and rotation components
+    replaced by the estimate and the angular velocity by the bias-corrected gyro
+    ``omega_m - b_hat``; other components pass through as sampled. With ``estimator=None``,
+    ``x_hat`` is the exact sampled state. Noise keys as in ``OutputFeedback``.
+
+    **Arguments:**
+
+    - ``system``, ``controller``: the plant and a controller written for its full state.
+    - ``estimator``: a ``NavigationEKF`` built for sensors of the same period, or ``None``.
+    - ``sensors``: the [``NavigationSensors``][ambient.estimation.NavigationSensors] the samples
+      are drawn from (bias ``"zero"`` or ``"constant"``).
+    - ``specific_force``: a function ``(x, u) -> (3,)``, what the accelerometer reads in the
+      body frame (for the quadrotor ``Quadrotor.specific_force``).
+    - ``key``: an int seed or a PRNG key.
+    - ``P0``: the filter's initial covariance in its error coordinates ``(dp, dv, theta[,
+      db])``, shape ``(d, d)`` (default ``diag((5 cm)^2 I, (0.1 m/s)^2 I, (5 deg)^2 I[,
+      bias_std^2 I])``); the initial estimate's error is drawn from it (its first nine
+      coordinates; the bias estimate starts at 0), times ``initial_error_scale`` (``0``: a
+      perfect initial estimate).
+    - ``position``, ``velocity``, ``rotation``, ``angular_velocity``: the components' names in
+      ``system.layout`` (default ``"x"``, ``"v"``, ``"R"``, ``"Omega"``).
+
+    **Raises:** [``ArgumentTypeError``][ambient.ArgumentTypeError] for a wrong kind of
+    argument or a layout without those components; [``SampleRateError``][ambient.SampleRateError]
+    when the estimator's period is not the sensors'; [``ArgumentError``][ambient.ArgumentError]
+    for a random-walk bias or a negative ``initial_error_scale``;
+    [``CovarianceError``][ambient.CovarianceError] for a ``P0`` that is not SPD.
+    """
+
+    controller: AbstractController
+    estimator: NavigationEKF | None
+    sensors: NavigationSensors
+    specific_force: Callable
+    key: jax.Array
+    P0: jax.Array
+    initial_error_scale: float = eqx.field(static=True)
+    layout: StateLayout = eqx.field(static=True)
+    input_dim: int = eqx.field(static=True)
+    names: tuple[str, str, str, str] = eqx.field(static=True)
+
+    def __init__(
+        self,
+        system: AbstractSystem,
+        controller: AbstractController,
+        estimator: NavigationEKF | None,
+        sensors: NavigationSensors,
+        specific_force: Callable,
+        *,
+        key=0,
+        P0=None,
+        initial_error_scale: float = 1.0,
+        position: str = "x",
+        velocity: str = "v",
+        rotation: str = "R",
+        angular_velocity: str = "Omega",
+    ):
+        names = (position, velocity, rotation, angular_velocity)
+        _check_navigation_parts(system, controller, estimator, sensors, specific_force, names)
+        d = 9 if estimator is None else estimator.error_dim
+        if P0 is None:
+            bias = sensors.directions.bias_std or float(np.deg2rad(1.0))
+            stds = [0.05] * 3 + [0.1] * 3 + [float(np.deg2rad(5.0))] * 3 + [bias] * (d - 9)
+            P0 = jnp.diag(jnp.asarray(stds) ** 2)
+        else:
+            P0 = check_initial_estimate(jnp.eye(3), P0, dim=d)[1]
+        self.controller, self.estimator, self.sensors = controller, estimator, sensors
+        self.specific_force = specific_force
+        self.key, self.P0 = _key_data(key), jnp.asarray(P0, dtype=jnp.float64)
+        self.initial_error_scale = float(
+            positive_number("initial_error_scale", initial_error_scale, allow_zero=True)
+        )
+        self.layout, self.input_dim, self.names = system.layout, int(system.input_dim), names
+
+    def with_key(self, key) -> NavigationFeedback:
+        """The same loop with another noise key (an int seed or a PRNG key)."""
+        return eqx.tree_at(lambda c: c.key, self, _key_data(key))
+
+    def _template(self) -> NavigationState:
+        if self.estimator is None:
+            return NavigationState(jnp.zeros(0), jnp.zeros((0, 0)))
+        n = self.estimator.process.state_dim
+        return NavigationState(jnp.zeros(n), jnp.zeros((n, n)))
+
+    def _sizes(self) -> tuple[int, int, int]:
+        e = ravel_pytree(self._template())[0].shape[0]
+        return e, self.layout.size, self.input_dim
+
+    def _split(self, z):
+        e, n, m = self._sizes()
+        cuts = np.cumsum([1, 2, e, 6, n, m])
+        k, key, est, imu, xhat, u, zc = jnp.split(z, cuts)
+        return k[0], key, est, imu, xhat, u, zc
+
+    def init_state(self) -> jax.Array:
+        """Placeholders (sample count 0); the sample at ``ts[0]`` fills them."""
+        e, n, m = self._sizes()
+        return jnp.concatenate([jnp.zeros(3 + e + 6 + n + m), self.controller.init_state()])
+
+    def sample_period(self) -> float:
+        return self.sensors.dt
+
+    def estimate(self, z) -> NavigationState:
+        """The filter's state held in the controller state ``z``."""
+        return ravel_pytree(self._template())[1](self._split(z)[2])
+
+    def state_estimate(self, z) -> jax.Array:
+        """``x_hat``, the state the inner controller sees, shape ``(n,)``."""
+        return self._split(z)[4]
+
+    def row_key(self, x0) -> jax.Array:
+        """The noise key of the trajectory from ``x0``, as in ``OutputFeedback``."""
+        return _row_key(self.key, x0)
+
+    def discrete_update(self, t, x, z):
+        k, key, est_flat, imu_prev, _, u_prev, zc = self._split(z)
+        s, d = self.sensors, self.sensors.directions
+        pos, vel, rot, ang = self.names
+        parts = self.layout.unpack(x)
+        p, v, R, Omega = parts[pos], parts[vel], parts[rot], parts[ang]
+        key = jax.lax.cond(
+            k == 0, lambda: self.row_key(x), lambda: jax.lax.stop_gradient(key).astype(jnp.uint32)
+        )
+        k_bias, k_noise, k_init = jax.random.split(jax.random.wrap_key_data(key), 3)
+        bias = d.bias_std * jax.random.normal(k_bias, (3,)) if d.bias == "constant" else 0.0
+        k_g, k_a, k_p, k_d = jax.random.split(jax.random.fold_in(k_noise, k.astype(jnp.int32)), 4)
+        gyro = Omega + bias + d.gyro_std * jax.random.normal(k_g, (3,))
+        # the accelerometer over the last period, under the input held over it
+        accel = self.specific_force(x, u_prev) + s.accel_std * jax.random.normal(k_a, (3,))
+        imu = jnp.concatenate([gyro, accel])
+        if self.estimator is None:
+            x_hat = x
+        else:
+            ekf = self.estimator
+            fix = p + s.position_std * jax.random.normal(k_p, (3,))
+            outputs = jnp.concatenate([fix, direction_samples(k_d, R[None], d)[0].reshape(-1)])
+            unravel = ravel_pytree(self._template())[1]
+
+            def first():
+                L = jnp.linalg.cholesky(self.P0[:9, :9])
+                e = self.initial_error_scale * (L @ jax.random.normal(k_init, (9,)))
+                b0 = [jnp.zeros(3)] if ekf.estimate_bias else []
+                x0 = ekf.layout.pack(p - e[:3], v - e[3:6], R @ so3.exp(-e[6:9]), *b0)
+                return ekf.init(x0, self.P0)
+
+            def later():
+                return ekf.step(unravel(est_flat), imu_prev, imu, outputs)
+
+            est = jax.lax.cond(k == 0, first, later)
+            est_flat = ravel_pytree(est)[0]
+            xe = ekf.layout.unpack(est.x)
+            x_hat = x.at[self.layout.slice(pos)].set(xe["p"])
+            x_hat = x_hat.at[self.layout.slice(vel)].set(xe["v"])
+            x_hat = x_hat.at[self.layout.slice(rot)].set(xe["R"].reshape(9))
+            x_hat = x_hat.at[self.layout.slice(ang)].set(gyro - ekf.bias(est.x))
+        u = self.controller(t, x_hat, zc)
+        key_f = key.astype(jnp.float64)
+        return jnp.concatenate([(k + 1)[None], key_f, est_flat, imu, x_hat, u, zc])
 
     def __call__(self, t, x, z):
         return self._split(z)[5]

@@ -26,7 +26,14 @@ from .._simulation.solvers import RK4
 from .._simulation.trajectory import Trajectory
 from .._tune.cost import MonteCarloCost
 from .._tune.tune import Parametrization, TuneResult, tune
-from ..estimation import AmbientEKF, AmbientObserver, OutputFeedback, benchmark_sensors
+from ..estimation import (
+    AmbientEKF,
+    AmbientObserver,
+    NavigationFeedback,
+    OutputFeedback,
+    benchmark_sensors,
+)
+from ..quadrotor.sensing import mocap_sensors, navigation_ekf
 from ..rigid_body.sampling import sample_states
 from ..rigid_body.tuning import PDGains
 from .montecarlo import ANGLE_BINS, recovered_by_angle
@@ -91,6 +98,7 @@ class OutputFeedbackStudy:
     batches: dict[str, BatchResult]
     n: int
     seed: int
+    quadrotor: QuadrotorOutputFeedback | None = None
 
     def rows(self) -> list[dict]:
         """One row per (plant, estimator, controller), the CSV's columns."""
@@ -116,6 +124,8 @@ class OutputFeedbackStudy:
                     "fig1_t_converged": t_converged(traj),
                 }
             )
+        if self.quadrotor is not None:
+            out += self.quadrotor.rows()
         return out
 
 
@@ -144,11 +154,11 @@ def write_output_feedback(study: OutputFeedbackStudy, out: Path) -> list[Path]:
 
     out = make_directory(out)
     csv_path, png = out / "output_feedback.csv", out / "output_feedback.png"
-    with writing(csv_path, "CSV file"), open(csv_path, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=CSV_HEADER.split(","))
-        w.writeheader()
-        for row in study.rows():
-            w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()})
+    _write_csv(csv_path, CSV_HEADER, study.rows())
+    paths = [png, csv_path]
+    if study.quadrotor is not None:
+        paths.append(out / "output_feedback_quadrotor.csv")
+        _write_csv(paths[-1], QUAD_CSV_HEADER, study.quadrotor.detail_rows())
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4))
     for name in LOOPS:
         traj = study.fig1[name]
@@ -170,7 +180,132 @@ def write_output_feedback(study: OutputFeedbackStudy, out: Path) -> list[Path]:
             fig.savefig(png, dpi=120)
     finally:
         plt.close(fig)
-    return [png, csv_path]
+    return paths
+
+
+def _write_csv(path: Path, header: str, rows: list[dict]) -> None:
+    with writing(path, "CSV file"), open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=header.split(","))
+        w.writeheader()
+        for row in rows:
+            w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()})
+
+
+#: The quadrotor rows (issue 19.3): Lee's two cases flown on the navigation EKF's estimates
+#: from ``mocap_sensors()`` and on the exact sampled state, 10 s at 100 Hz, the plant on RK4
+#: with four steps a sample (``QUAD_DT``: case 2's hover LQR turns the vehicle over at
+#: 50 rad/s, 0.5 rad a 100 Hz step, where RK4's drift reaches the 1e-3 bound). Converged: position error at most ``QUAD_THRESHOLD_M`` from ``t_converged`` to the
+#: end (five times the position fix's 1 cm).
+QUAD_TS = np.linspace(0.0, 10.0, 101)
+QUAD_DT = 0.0025
+QUAD_THRESHOLD_M = 0.05
+QUAD_N = 200
+QUAD_LOOPS = (
+    (2, "lee", "lee"),
+    (2, "ambient", "lqr_hover"),
+    (1, "lee", "lee"),
+    (1, "ambient", "tvlqr"),
+)
+QUAD_CSV_HEADER = (
+    "plant,estimator,controller,n,converged_fraction,ci_low,ci_high,"
+    "median_final_position_error_m,p95_final_position_error_m,"
+    "median_final_attitude_error_deg,p95_final_attitude_error_deg,failed"
+)
+
+
+@dataclasses.dataclass(frozen=True)
+class QuadrotorOutputFeedback:
+    """The quadrotor's output-feedback batches, keyed ``(case, controller, estimator)`` with
+    estimator ``"navigation_ekf"`` (``n`` noise seeds) or ``"exact"`` (the sampled full state,
+    noise-free: one run); ``seed`` the first noise key."""
+
+    batches: dict[tuple[int, str, str], BatchResult]
+    n: int
+    seed: int
+
+    def _summary(self, key):
+        b = self.batches[key]
+        k, n = int(np.sum(b.converged)), len(b)
+        lo, hi = binomial_interval(k, n)
+        pos = np.asarray(b.final_metrics["err_x"])
+        att = np.degrees(np.asarray(b.final_metrics["angle_R"]))
+        failed = int(np.sum(~np.isin(np.asarray(b.status), ("converged", "success"))))
+        case, controller, estimator = key
+        head = {"plant": f"quadrotor-case{case}", "estimator": estimator,
+                "controller": f"{controller}_zoh_100hz", "n": n, "converged_fraction": k / n,
+                "ci_low": lo, "ci_high": hi}  # fmt: skip
+        return head, pos, att, failed
+
+    def rows(self) -> list[dict]:
+        """The rows of ``output_feedback.csv`` (its header): the final attitude error (degrees,
+        the geodesic angle to the reference's attitude) in the error columns, and the first
+        seed's run in the ``fig1_*`` columns (its final attitude error and the time from which
+        the position error stays within ``QUAD_THRESHOLD_M``)."""
+        out = []
+        for key, b in self.batches.items():
+            head, pos, att, _ = self._summary(key)
+            out.append(
+                head
+                | {
+                    "median_final_error_deg": float(np.nanmedian(att)),
+                    "p95_final_error_deg": float(np.nanpercentile(att, 95)),
+                    "fig1_final_error_deg": float(att[0]),
+                    "fig1_t_converged": float(b.t_converged[0]),
+                }
+            )
+        return out
+
+    def detail_rows(self) -> list[dict]:
+        """The rows of ``output_feedback_quadrotor.csv`` (``QUAD_CSV_HEADER``): position and
+        attitude errors at 10 s, and the count of failed runs (integrator failures, vehicles
+        past the position bound)."""
+        out = []
+        for key in self.batches:
+            head, pos, att, failed = self._summary(key)
+            out.append(
+                head
+                | {
+                    "median_final_position_error_m": float(np.nanmedian(pos)),
+                    "p95_final_position_error_m": float(np.nanpercentile(pos, 95)),
+                    "median_final_attitude_error_deg": float(np.nanmedian(att)),
+                    "p95_final_attitude_error_deg": float(np.nanpercentile(att, 95)),
+                    "failed": failed,
+                }
+            )
+        return out
+
+
+def quadrotor_output_feedback_setup(case: int, controller: str, seed: int = 0):
+    """``(plant, full, navigation, x0)`` for Lee's case ``case`` flown by ``controller``
+    (``"lee"``: Lee's controller and gains; ``"ambient"``: LQR at hover for case 2, TV-LQR for
+    case 1): the loop on the exact sampled state and the loop on the navigation EKF's estimate
+    from [``mocap_sensors``][ambient.quadrotor.mocap_sensors] (noise key ``seed``)."""
+    from .lee_cases import ambient_setup, lee_setup
+
+    plant, inner, x0, _ = (lee_setup if controller == "lee" else ambient_setup)(case)
+    sensors = mocap_sensors()
+    full = NavigationFeedback(plant, inner, None, sensors, plant.specific_force, key=seed)
+    nav = NavigationFeedback(
+        plant, inner, navigation_ekf(plant, sensors), sensors, plant.specific_force, key=seed
+    )
+    return plant, full, nav, x0
+
+
+def run_quadrotor_output_feedback(n: int = QUAD_N, seed: int = 0) -> QuadrotorOutputFeedback:
+    """Every loop of ``QUAD_LOOPS`` from its case's start: on the navigation EKF with ``n``
+    noise keys ``seed, ..., seed + n - 1`` (the same initial state, so the rows differ only in
+    the noise and the initial estimate's error), and once on the exact sampled state."""
+    batches = {}
+    for case, controller, label in QUAD_LOOPS:
+        plant, full, nav, x0 = quadrotor_output_feedback_setup(case, controller, seed)
+        for name, loops in (("navigation_ekf", [nav.with_key(seed + i) for i in range(n)]),
+                            ("exact", [full])):  # fmt: skip
+            x0s = np.tile(np.asarray(x0), (len(loops), 1))
+            batches[(case, label, name)] = simulate_batch(
+                plant, loops if len(loops) > 1 else loops[0], x0s, QUAD_TS, solver=RK4(),
+                dt=QUAD_DT, threshold=QUAD_THRESHOLD_M, converge_on=["err_x"], progress=False,
+            )  # fmt: skip
+    return QuadrotorOutputFeedback(batches, n, seed)
 
 
 class JointGains(Parametrization):

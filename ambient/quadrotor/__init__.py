@@ -28,5 +28,8 @@ from .reference import PlanarHeading as PlanarHeading
 from .reference import frame_from_thrust_axis as frame_from_thrust_axis
 from .reference import hover_reference as hover_reference
 from .reference import lee_case1_reference as lee_case1_reference
+from .sensing import MAGNETIC_FIELD as MAGNETIC_FIELD
+from .sensing import mocap_sensors as mocap_sensors
+from .sensing import navigation_ekf as navigation_ekf
 from .tuning import HoverLQRWeights as HoverLQRWeights
 from .tuning import LeeGains as LeeGains

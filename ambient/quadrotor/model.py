@@ -295,6 +295,14 @@ class Quadrotor(AbstractSystem):
         """``(m g, 0, 0, 0)``: the input that holds a hover at ``R = I``."""
         return jnp.concatenate([(self.mass * self.gravity)[None], jnp.zeros(3)])
 
+    def specific_force(self, x, u) -> jax.Array:
+        """What an accelerometer on the body reads: ``R^T (dv/dt - g e3) = -(f / m) e3`` with
+        ``f`` the thrust applied for input ``u`` (shape ``(4,)``), shape ``(3,)`` (body frame).
+        It is along the thrust axis whatever the attitude, so it says nothing of the gravity
+        direction; ``x`` (shape ``(18,)``) does not enter it."""
+        f = self.applied_input(u)[0]
+        return -(f / self.mass) * jnp.asarray(E3)
+
     # -- dynamics -------------------------------------------------------------------------
     def dynamics(self, x, u) -> jax.Array:
         """Lee's equations of motion without the constraint term, shape ``(18,)``."""
