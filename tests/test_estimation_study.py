@@ -71,6 +71,35 @@ def test_a_batch_row_is_its_single_run():
     assert abs(lo - 4.40379 / 4) < 1e-4 and abs(hi - 23.3367 / 4) < 1e-4
 
 
+def test_the_batch_route_takes_each_runs_errors_as_a_single_run_does():
+    # run_batch takes the errors inside the scan of a vmapped chunk (_scan_errors); the
+    # reference is run_errors of one run at a time, from its stored estimates.
+    f = est.MEKF(est.benchmark_sensors(bias_std=np.deg2rad(1.0)), estimate_bias=True)
+
+    def make(k):
+        return est.bias_scenario(k, duration=11.0)
+
+    n = 3
+    keys = jax.random.split(jax.random.PRNGKey(5), n)
+    batch = jax.jit(jax.vmap(lambda sc: study._scan_errors(f, sc)))(jax.vmap(make)(keys))
+    singles = [study.run_errors(f, make(k)) for k in keys]
+    for name in ("err", "nees", "sigma", "bias_err", "drift"):
+        one = np.stack([np.asarray(s[name]) for s in singles])
+        assert one.shape == (n, 1101) and np.all(np.isfinite(one)), name
+        # drift, ||R^T R - I|| ~ 1e-14, is rounding itself: its own rounding differs in vmap
+        atol = 1e-14 if name == "drift" else 1e-15
+        np.testing.assert_allclose(np.asarray(batch[name]), one, rtol=1e-12, atol=atol)
+    err = np.stack([np.asarray(s["err"]) for s in singles])
+    assert err.max() > np.deg2rad(1.0)  # not a run that sits on the truth
+    st = study.run_batch(f, make, n, seed=5, chunk=n)
+    np.testing.assert_allclose(st.per_run["rmse"], np.sqrt(np.mean(err**2, axis=1)), rtol=1e-12)
+    np.testing.assert_allclose(st.rms_err, np.sqrt(np.mean(err**2, axis=0)), rtol=1e-12)
+    bias_err = np.stack([np.asarray(s["bias_err"]) for s in singles])
+    np.testing.assert_allclose(
+        st.per_run["bias_final"], np.mean(bias_err[:, -1000:], axis=1), rtol=1e-12
+    )
+
+
 def test_ahrs_adapters_get_the_frames_right():
     pytest.importorskip("ahrs")
     from ambient.interop.ahrs import ahrs_ekf, ahrs_mahony

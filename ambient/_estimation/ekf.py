@@ -156,7 +156,9 @@ class AmbientEKF(AbstractAttitudeEstimator):
         def body(_, M):
             return rk4_step(lambda X, w: X @ so3.hat(w), M, theta, h)
 
-        return jax.lax.fori_loop(0, self.update_substeps, body, jnp.eye(3, dtype=theta.dtype))
+        return jax.lax.fori_loop(
+            0, self.update_substeps, body, jnp.eye(3, dtype=theta.dtype), unroll=True
+        )
 
     def attitude_covariance(self, state: EstimatorState) -> jax.Array:
         """The tangent block of ``P`` in the body-frame error: ``T^+ P_RR T^+T`` with

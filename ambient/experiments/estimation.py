@@ -4,7 +4,9 @@ gyro bias, and from large initial errors.
 
 Every run is drawn from its own key (``jax.random.split(PRNGKey(seed), n)``); batches are a
 ``jax.vmap`` of the estimators' ``lax.scan`` in chunks of fixed size, so one compilation
-serves a whole study and a row is reproducible on its own.
+serves a whole study and a row is reproducible on its own. The scan takes each step's errors
+as it goes (``_scan_errors``) rather than storing the estimates of 100-s runs for a second
+pass.
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ from .._estimation.mahony import Mahony
 from .._estimation.mekf import MEKF
 from .._estimation.observer import AmbientObserver
 from .._estimation.scenarios import DEG, Scenario, benchmark, bias_scenario, large_error_scenario
-from .._estimation.sensors import SensorModel, benchmark_sensors
+from .._estimation.sensors import SensorModel, benchmark_sensors, check_sensor_data
 from .._files import writing
 from .._linalg import polar3, spd_solve
 from .._validate import positive_int
@@ -59,18 +61,19 @@ def estimators(
     }
 
 
+def _errors_at(R_hat, P, R):
+    th = so3.log(polar3(R_hat).T @ R, tol=None)
+    nees = th @ spd_solve(P, th)  # NaN for an observer's NaN P
+    return th, nees, jnp.sqrt(jnp.trace(P))
+
+
 def run_errors(estimator: AbstractAttitudeEstimator, sc: Scenario) -> dict[str, jax.Array]:
     """One run's error series, each shape ``(N+1,)``: ``err`` (rad, the angle of
     ``polar(R_hat)^T R``), ``nees`` (NaN for an observer), ``sigma`` (``sqrt(tr P)``, rad),
-    ``bias_err`` (``|b_hat - b|``, rad/s) and ``drift`` (``||R_hat^T R_hat - I||``)."""
+    ``bias_err`` (``|b_hat - b|``, rad/s) and ``drift`` (``||R_hat^T R_hat - I||``), from the
+    run's [``Estimates``][ambient.estimation.Estimates]."""
     e = estimator.run(sc.data, sc.R0_hat, sc.P0)
-
-    def at(R_hat, P, R):
-        th = so3.log(polar3(R_hat).T @ R, tol=None)
-        nees = th @ spd_solve(P, th)  # NaN for an observer's NaN P
-        return th, nees, jnp.sqrt(jnp.trace(P))
-
-    th, nees, sigma = jax.vmap(at)(e.R_hat, e.P, sc.R)
+    th, nees, sigma = jax.vmap(_errors_at)(e.R_hat, e.P, sc.R)
     return {
         "err": jnp.linalg.norm(th, axis=1),
         "nees": nees,
@@ -78,6 +81,30 @@ def run_errors(estimator: AbstractAttitudeEstimator, sc: Scenario) -> dict[str, 
         "bias_err": jnp.linalg.norm(e.b_hat - sc.bias, axis=1),
         "drift": e.drift,
     }
+
+
+def _scan_errors(estimator: AbstractAttitudeEstimator, sc: Scenario) -> dict[str, jax.Array]:
+    """``run_errors`` with the errors taken inside the run's scan, step by step: the batch
+    carries five numbers a step instead of the estimates (``R_hat``, ``b_hat``, ``P``: 22),
+    so a chunk of 100-s runs writes and re-reads a sixth of the memory. The same operations
+    on the same values as ``run_errors`` (tests/test_estimation_study.py compares them)."""
+    check_sensor_data(sc.data, estimator.sensors)
+
+    def errors(s, R, bias):
+        th, nees, sigma = _errors_at(s.R, estimator.attitude_covariance(s), R)
+        drift = so3.orthogonality_error(s.R)
+        return jnp.stack([jnp.linalg.norm(th), nees, sigma, jnp.linalg.norm(s.b - bias), drift])
+
+    def body(s, inputs):
+        gyro_prev, y, R, bias = inputs
+        s = estimator.step(s, gyro_prev, y)
+        return s, errors(s, R, bias)
+
+    s0 = estimator.init(jnp.asarray(sc.R0_hat, dtype=jnp.float64), sc.P0)
+    inputs = (sc.data.gyro[:-1], sc.data.directions[1:], sc.R[1:], sc.bias[1:])
+    _, hist = jax.lax.scan(body, s0, inputs)
+    e = jnp.concatenate([errors(s0, sc.R[0], sc.bias[0])[None], hist]).T
+    return dict(zip(("err", "nees", "sigma", "bias_err", "drift"), e, strict=True))
 
 
 def _summarize(series, dt: float):
@@ -171,7 +198,7 @@ def _drawer(make_scenario):
 @eqx.filter_jit
 def _one_chunk(est, scs):
     # Scenarios come in as data, so one compilation per estimator serves every scenario.
-    series = jax.vmap(lambda sc: run_errors(est, sc))(scs)
+    series = jax.vmap(lambda sc: _scan_errors(est, sc))(scs)
     return _summarize(series, est.sensors.dt), scs.ts[0]
 
 
