@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import math
 
+import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -99,3 +101,45 @@ def test_a_rerun_out_of_steps_keeps_rk4s_result_and_counts_as_unverified(batches
     np.testing.assert_array_equal(out.status, strict.status)
     np.testing.assert_array_equal(out.recovered, strict.converged)
     assert not out.artefact.any()
+
+
+def test_the_rotor_limited_plant_gives_up_yaw_first():
+    plants = M._plants("rotor_limits", 2, 0)
+    assert len(plants) == 2 and M.SATURATION == "yaw_first"
+    assert bool(plants[0].yaw_first) and bool(plants[0].rotor_limits)
+    assert float(plants[0].f_max) == pytest.approx(M.F_MAX)
+    assert M.F_MAX == pytest.approx(4.34 * 9.81 / 2)  # thrust-to-weight 2, Lee's vehicle
+    assert not bool(M._plants("nominal", 1, 0)[0].rotor_limits)
+
+
+def test_yaw_first_keeps_lees_thrust_and_tilt_torque_where_clipping_gives_them_to_yaw():
+    Q = ambient.quadrotor
+    yaw_first = Q.Quadrotor(f_max=M.F_MAX, saturation=M.SATURATION)
+    clip = Q.Quadrotor(f_max=M.F_MAX)
+    A = Q.allocation_matrix()
+    control = eqx.filter_jit(lambda c, xs: jax.vmap(lambda x: c.control(0.0, x))(xs))
+    # Lee's case-1 controller from its own start and from 8 tumbling starts (uniform attitudes,
+    # 0.5 rad/s on each axis), and Lee's case-2 start.
+    _, lee1, x1, _ = ambient.experiments.lee_setup(1)
+    tumbling = _states(Rotation.random(8, random_state=1).as_matrix())
+    tumbling[:, 15:] = 0.5
+    _, lee2, x2, _ = ambient.experiments.lee_setup(2)
+    us = np.concatenate([
+        np.asarray(control(lee1, jnp.asarray(np.vstack([np.asarray(x1), tumbling])))),
+        np.asarray(control(lee2, jnp.asarray(x2)[None])),
+    ])  # fmt: skip
+    kept_more = 0
+    for u in us:
+        # Plain clipping, transcribed: Lee's yaw torque (thousands of N a rotor) sets which
+        # rotors sit at 0 and which at f_max, whatever thrust and tilt torque were asked.
+        clipped = A @ np.clip(np.linalg.solve(A, u), 0.0, M.F_MAX)
+        np.testing.assert_allclose(np.asarray(clip.applied_input(u)), clipped, atol=1e-9)
+        kept = np.asarray(yaw_first.applied_input(u))
+        if np.all(np.linalg.solve(A, np.r_[u[:3], 0.0]) <= 0):
+            # Thrust and tilt torque alone ask every rotor to pull (case 2's start, f < 0):
+            # nothing can be kept, by either allocation.
+            np.testing.assert_allclose(kept, 0.0, atol=1e-12)
+            continue
+        kept_more += 1
+        assert np.linalg.norm(kept[:3] - u[:3]) < np.linalg.norm(clipped[:3] - u[:3]) - 1.0
+    assert kept_more >= 8

@@ -29,7 +29,10 @@ states, so they are compared pairwise: McNemar's exact test on the runs one reco
 other does not, and the paired difference of the recovered fractions with its interval.
 
 Scenarios: ``nominal`` (plant = model, no limits, ``k_e = 1``); ``rotor_limits`` (plant rotors
-clipped to ``[0, f_max]``, thrust-to-weight 2); ``mismatch`` (plant mass and each principal
+limited to ``[0, f_max]``, thrust-to-weight 2, with the saturation-aware allocation
+``saturation="yaw_first"``: collective thrust and roll/pitch torque are kept and yaw torque is
+given up first, so Lee's yaw command, worth thousands of newtons per rotor from a tumbling
+start, no longer takes the thrust; it replaced plain per-rotor clipping); ``mismatch`` (plant mass and each principal
 moment of inertia scaled by independent factors uniform in ``[0.8, 1.2]``; the controllers
 keep the nominal values); ``k_e=0`` (the plant integrates without the constraint term; the
 ambient designs stay those for ``k_e = 1``, since ``k_e = 0`` has no LQR).
@@ -76,6 +79,9 @@ VERIFY_STEPS = 10
 RATE_RADIUS = 1.0
 #: Thrust-to-weight 2: each rotor gives at most half the hover weight.
 F_MAX = LEE_MASS * GRAVITY / 2
+#: The rotor-limited plant's allocation ([``Quadrotor``][ambient.quadrotor.Quadrotor]'s
+#: ``saturation``).
+SATURATION = "yaw_first"
 MISMATCH = 0.2
 ANGLE_BINS = np.arange(0.0, 181.0, 30.0)
 CONTROLLERS = ("lee", "lqr", "tvlqr", "lqi")
@@ -138,7 +144,7 @@ def _plants(scenario: str, n: int, seed: int) -> list[Quadrotor]:
     if scenario == "nominal":
         return [Quadrotor()] * n
     if scenario == "rotor_limits":
-        return [Quadrotor(f_max=F_MAX)] * n
+        return [Quadrotor(f_max=F_MAX, saturation=SATURATION)] * n
     if scenario == "mismatch":
         return sample_mismatched_plants(seed + 1, n)
     if scenario == "k_e=0":
@@ -426,6 +432,7 @@ def monte_carlo_comparison(
         "yaw_bins_deg": YAW_BINS.tolist(),
         "rate_radius": float(rate_radius),
         "f_max": F_MAX,
+        "saturation": SATURATION,
         "mismatch": MISMATCH,
     }
     return MonteCarloComparison(results, outcomes, rows, n, int(seed), settings)
