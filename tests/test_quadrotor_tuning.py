@@ -14,6 +14,7 @@ import pytest
 import ambient
 from ambient import quadrotor as qr
 from ambient._tune.tune import loss_and_grad
+from ambient.experiments import TuningOutcome, tuned_against_untuned
 
 QUAD = qr.Quadrotor()
 LQR, _ = qr.hover_lqr(QUAD)
@@ -33,8 +34,7 @@ def cost():
         qr.pack_state(np.zeros(3), np.zeros(3), _rotation([1, 0.3, 0], 0.6), [0.2, -0.1, 0.3]),
         qr.pack_state([0.1, 0, -0.1], np.zeros(3), _rotation([0, 1, 0.5], 1.2), np.zeros(3)),
     ])  # fmt: skip
-    # The LQR's own quadratic cost on the flat state (the default metric cost's geodesic
-    # angle is nan for a rotation off SO(3) by more than 1e-6, which RK4 reaches).
+    # The LQR's own quadratic cost on the flat state, the study's training cost.
     ell = ambient.QuadraticCost(*qr.default_weights(QUAD))
     return ambient.MonteCarloCost(x0s, TS, dt=DT, running_cost=ell, failure_cost=1e3)
 
@@ -113,3 +113,32 @@ def test_the_tuning_study_counts_add_up():
     r = s.tuning["lqr"]
     assert r.failures.shape == (2,) and r.losses.shape == (2,)
     assert "recovered" in s.summary()
+    # The paired test runs on the held-out states, state by state.
+    for o in s.held_out.values():
+        assert o.recovered_each.shape == (6,) and o.recovered_each.sum() == o.recovered * 6
+    d = s.paired["lqr_tuned"]
+    a, b = s.held_out["lqr"].recovered_each, s.held_out["lqr_tuned"].recovered_each
+    assert (d["only_a"], d["only_b"]) == (int(np.sum(a & ~b)), int(np.sum(b & ~a)))
+    assert set(s.paired) == {"lqr_tuned"} and "McNemar" in s.summary()
+
+
+def _outcome(recovered):
+    r = np.asarray(recovered, dtype=bool)
+    return TuningOutcome(r.size, r.mean(), (0.0, 1.0), 0.0, {}, r)
+
+
+def test_tuned_designs_are_paired_with_their_untuned_ones_state_by_state():
+    # 12 held-out states: the untuned LQR alone recovers 2, the tuned alone 8 (McNemar: 10
+    # discordant pairs, p = 2 (C(10,0) + C(10,1) + C(10,2)) / 2^10); Lee has no tuned twin.
+    untuned = [1, 0, 0, 0, 0, 0, 0, 0, 1, 1, 1, 0]
+    tuned = [0, 1, 1, 1, 1, 1, 1, 1, 0, 1, 1, 1]
+    held_out = {"lqr": _outcome(untuned), "lqr_tuned": _outcome(tuned), "lee": _outcome(tuned)}
+    ((name, d),) = tuned_against_untuned(held_out).items()
+    assert name == "lqr_tuned"
+    assert (d["only_a"], d["only_b"]) == (2, 8)
+    assert d["p_value"] == pytest.approx(2 * (1 + 10 + 45) / 2**10, rel=1e-12)
+    assert d["difference"] == pytest.approx(6 / 12, abs=1e-15)
+    # The pairing is by state: the same recoveries on other states give other pairs.
+    held_out["lqr_tuned"] = _outcome(tuned[::-1])
+    d = tuned_against_untuned(held_out)["lqr_tuned"]
+    assert (d["only_a"], d["only_b"]) == (0, 6)

@@ -57,6 +57,7 @@ from .plots import plot_rotorpy_comparison as plot_rotorpy_comparison
 from .quadrotor_tuning import QuadrotorTuningStudy as QuadrotorTuningStudy
 from .quadrotor_tuning import TuningOutcome as TuningOutcome
 from .quadrotor_tuning import quadrotor_tuning_study as quadrotor_tuning_study
+from .quadrotor_tuning import tuned_against_untuned as tuned_against_untuned
 from .rotorpy import RotorpyRow as RotorpyRow
 from .rotorpy import rotorpy_designs as rotorpy_designs
 from .rotorpy import rotorpy_trajectory as rotorpy_trajectory

@@ -12,7 +12,10 @@ designs then fly from held-out attitudes (another seed) through
 [``ambient.simulate_batch``][] with the Monte-Carlo's recovery rule (position, geodesic
 attitude and rate all within ``THRESHOLD`` to the end; [``ambient.experiments``][] Monte-Carlo
 module): the recovered fraction with its 95% Wilson interval and the median final position
-error.
+error. Tuned and untuned designs fly from the same held-out states, so each tuned design is
+compared with its untuned one pairwise ([``paired_comparison``][ambient.experiments.paired_comparison],
+the Monte-Carlo's: McNemar's exact test on the states one recovers and the other does not, and
+the paired difference of the recovered fractions with its interval).
 """
 
 from __future__ import annotations
@@ -32,19 +35,34 @@ from ..quadrotor.lee import LeeController
 from ..quadrotor.model import Quadrotor
 from ..quadrotor.reference import hover_reference
 from ..quadrotor.tuning import HoverLQRWeights, LeeGains
-from .montecarlo import RECOVERED_ON, THRESHOLD, sample_initial_states
+from .montecarlo import RECOVERED_ON, THRESHOLD, paired_comparison, sample_initial_states
 
 
 @dataclasses.dataclass(frozen=True)
 class TuningOutcome:
     """One controller on the held-out states: ``n``, ``recovered`` (fraction),
-    ``recovered_ci`` (95% Wilson), ``median_final_err_x`` (m), ``statuses`` (counts)."""
+    ``recovered_ci`` (95% Wilson), ``median_final_err_x`` (m), ``statuses`` (counts) and
+    ``recovered_each`` (per held-out state, in order, whether it recovered: bool, shape
+    ``(n,)``)."""
 
     n: int
     recovered: float
     recovered_ci: tuple[float, float]
     median_final_err_x: float
     statuses: dict[str, int]
+    recovered_each: np.ndarray
+
+
+def tuned_against_untuned(held_out: dict[str, TuningOutcome]) -> dict[str, dict]:
+    """Each tuned design (``"<name>_tuned"``) against its untuned one (``"<name>"``) on the
+    same held-out states: ``"<name>_tuned"`` -> [``paired_comparison``][ambient.experiments.paired_comparison]
+    with ``a`` the untuned and ``b`` the tuned design (``only_a``: recovered untuned only;
+    ``difference``: tuned minus untuned)."""
+    return {
+        name: paired_comparison(held_out[name[: -len("_tuned")]].recovered_each, o.recovered_each)
+        for name, o in held_out.items()
+        if name.endswith("_tuned") and name[: -len("_tuned")] in held_out
+    }
 
 
 @dataclasses.dataclass(frozen=True)
@@ -52,11 +70,14 @@ class QuadrotorTuningStudy:
     """What [``quadrotor_tuning_study``][ambient.experiments.quadrotor_tuning_study] returns:
     ``held_out`` (controller name -> [``TuningOutcome``][ambient.experiments.TuningOutcome]:
     ``"lqr"``, ``"lqr_tuned"``, ``"lee"``, and ``"lee_tuned"`` when Lee was tuned),
-    ``tuning`` (design -> its [``TuneResult``][ambient.TuneResult]), ``settings``."""
+    ``tuning`` (design -> its [``TuneResult``][ambient.TuneResult]), ``settings``, and
+    ``paired`` (tuned design -> its paired comparison with the untuned one on the same held-out
+    states, [``tuned_against_untuned``][ambient.experiments.tuned_against_untuned])."""
 
     held_out: dict[str, TuningOutcome]
     tuning: dict
     settings: dict
+    paired: dict[str, dict]
 
     def summary(self) -> str:
         """A plain-text table: one line per controller."""
@@ -66,6 +87,13 @@ class QuadrotorTuningStudy:
             lines.append(
                 f"{name:10s} recovered {o.recovered:.3f} [{lo:.3f}, {hi:.3f}] of {o.n}, "
                 f"median final |e_x| {o.median_final_err_x:.3g} m"
+            )
+        for name, d in self.paired.items():
+            lo, hi = d["difference_ci"]
+            lines.append(
+                f"{name:10s} against untuned, same states: recovered untuned only {d['only_a']}, "
+                f"tuned only {d['only_b']}, McNemar p = {d['p_value']:.2g}, difference "
+                f"{d['difference']:+.3f} [{lo:+.3f}, {hi:+.3f}]"
             )
         for name, r in self.tuning.items():
             lines.append(
@@ -128,6 +156,7 @@ def quadrotor_tuning_study(
             recovered_ci=binomial_interval(k, n_test),
             median_final_err_x=float(np.nanmedian(np.asarray(res.final_metrics["err_x"]))),
             statuses=dict(zip(names.tolist(), counts.tolist(), strict=True)),
+            recovered_each=np.asarray(res.converged, dtype=bool),
         )
     settings = {
         "n_train": n_train, "n_test": n_test, "train_seed": train_seed, "test_seed": test_seed,
@@ -135,4 +164,4 @@ def quadrotor_tuning_study(
         "learning_rate": learning_rate, "failure_cost": failure_cost, "test_t1": test_t1,
         "test_dt": test_dt, "threshold": THRESHOLD, "recovered_on": list(RECOVERED_ON),
     }  # fmt: skip
-    return QuadrotorTuningStudy(held_out, tuning, settings)
+    return QuadrotorTuningStudy(held_out, tuning, settings, tuned_against_untuned(held_out))
