@@ -478,3 +478,34 @@ def test_default_metric_cost_is_finite_off_so3():
     e = jnp.zeros(18).at[7].set(h)
     fd = (cost(0.0, x + e, u, x_ref, u) - cost(0.0, x - e, u, x_ref, u)) / (2 * h)
     assert float(grad[7]) == pytest.approx(float(fd), rel=1e-5)
+
+
+def test_a_motor_time_constant_caps_the_hover_lqrs_fastest_pole():
+    import scipy.linalg
+
+    q = Q.Quadrotor()
+    A, B = _hover_closed_form(1.0)
+
+    def fastest(Qw, Rw):  # SciPy's Riccati solve on the closed-form linearization
+        P = scipy.linalg.solve_continuous_are(A, B, Qw, Rw)
+        poles = np.linalg.eigvals(A - B @ np.linalg.solve(Rw, B.T @ P))
+        # Six poles stay at -2 k_e = -2, normal to SO(3): no input reaches them.
+        assert np.sum(np.abs(poles + 2.0) < 1e-6) >= 6
+        return np.sort(np.abs(poles))[-1]
+
+    Q0, R0 = Q.default_weights(q)
+    free = fastest(Q0, R0)
+    assert free > 40.0  # Lee's vehicle: about 47 rad/s
+    tau_m = 0.1  # a 100 ms motor: cap 10 rad/s
+    Qw, Rw = Q.default_weights(q, motor_time_constant=tau_m)
+    np.testing.assert_array_equal(Qw, Q0)
+    rho = Rw[0, 0] / R0[0, 0]
+    np.testing.assert_allclose(Rw, rho * R0, rtol=1e-12)  # a scaled input weight, nothing else
+    assert rho > 1.0
+    assert 10.0 * (1 - 1e-6) <= fastest(Qw, Rw) <= 10.0 * (1 + 1e-9)
+    assert Q.hover_bandwidth(q, Qw, Rw) == pytest.approx(fastest(Qw, Rw), rel=1e-8)
+    # A motor faster than the loop changes nothing.
+    fast = Q.default_weights(q, motor_time_constant=1.0 / (2 * free))
+    np.testing.assert_array_equal(fast[1], R0)
+    with pytest.raises(ambient.ArgumentError, match="motor_time_constant"):
+        Q.default_weights(q, motor_time_constant=-0.1)

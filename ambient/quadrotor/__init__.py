@@ -8,6 +8,7 @@ down): use [``pack_state``][ambient.quadrotor.pack_state] and
 """
 
 from .design import default_weights as default_weights
+from .design import hover_bandwidth as hover_bandwidth
 from .design import hover_linearization as hover_linearization
 from .design import hover_lqi as hover_lqi
 from .design import hover_lqr as hover_lqr

@@ -59,6 +59,7 @@ def default_weights(
     rate: float | None = None,
     rotor_thrust: float | None = None,
     yaw_thrust: float | None = None,
+    motor_time_constant: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Bryson's-rule weights ``(Q, R_u)``, shapes ``(18, 18)`` and ``(4, 4)``, scaled from the
     vehicle.
@@ -75,11 +76,21 @@ def default_weights(
     the slowest mode unless it is priced apart (the LQR pole of yaw at hover is -1.3 for Lee's
     vehicle with the default).
 
-    **Returns:** ``Q = diag(1/excursion^2)`` in the state layout's order, and
-    ``R_u = A^-T diag(1/rotor_thrust^2) A^-1`` with ``A`` the rotor allocation.
+    ``motor_time_constant`` (s; ``None``: no motor model) caps the closed-loop bandwidth for
+    motors that lag as ``1 / (tau_m s + 1)``, which the design model lacks: when the hover LQR
+    of these weights has a pole faster than ``1 / tau_m`` (by modulus, over the modes feedback
+    can move; the six at ``-2 k_e`` it cannot), ``R_u`` is scaled up by the smallest factor
+    that brings the fastest pole to ``1 / tau_m`` (bisection on the factor, a Riccati solve
+    each; [``hover_bandwidth``][ambient.quadrotor.hover_bandwidth]). Otherwise, and for ``None``,
+    the weights are unchanged.
 
-    **Raises:** [``ArgumentError``][ambient.ArgumentError] for an excursion that is not a
-    positive number, or a rotor limit with no headroom above hover.
+    **Returns:** ``Q = diag(1/excursion^2)`` in the state layout's order, and
+    ``R_u = A^-T diag(1/rotor_thrust^2) A^-1`` with ``A`` the rotor allocation (times the
+    factor above).
+
+    **Raises:** [``ArgumentError``][ambient.ArgumentError] for an excursion or a
+    ``motor_time_constant`` that is not a positive number, or a rotor limit with no headroom
+    above hover.
     """
     tau = vehicle_time_scale(quadrotor)
     hover_rotor = float(quadrotor.mass) * float(quadrotor.gravity) / 4.0
@@ -109,7 +120,45 @@ def default_weights(
     # The yaw torque's column of A^-1 read at the yaw excursion instead of the rotor one.
     A_inv = A_inv @ np.diag([1.0, 1.0, 1.0, rotor_thrust / yaw_thrust])
     R_u = A_inv.T @ A_inv / rotor_thrust**2
-    return Q, 0.5 * (R_u + R_u.T)
+    R_u = 0.5 * (R_u + R_u.T)
+    if motor_time_constant is not None:
+        cap = 1.0 / positive_number("motor_time_constant", motor_time_constant)
+        R_u = R_u * _bandwidth_factor(hover_linearization(quadrotor), Q, R_u, cap)
+    return Q, R_u
+
+
+def hover_bandwidth(quadrotor: Quadrotor, Q=None, R=None) -> float:
+    """The modulus of the fastest closed-loop pole (rad/s) of the hover LQR
+    ([``hover_lqr``][ambient.quadrotor.hover_lqr]) with weights ``Q``, ``R`` (default
+    [``default_weights``][ambient.quadrotor.default_weights]), over the modes feedback can move
+    (the uncontrollable ones, normal to SO(3), left out)."""
+    lin = hover_linearization(quadrotor)
+    Q0, R0 = default_weights(quadrotor)
+    return _fastest_pole(lin, Q0 if Q is None else Q, R0 if R is None else R)
+
+
+def _fastest_pole(lin: LinearSystem, Q, R) -> float:
+    poles = list(np.linalg.eigvals(lin.A - lin.B @ lqr(lin, Q, R)))
+    for mode in lin.uncontrollable_modes():  # unmoved by K: drop one matching pole each
+        poles.pop(int(np.argmin(np.abs(np.asarray(poles) - mode))))
+    return float(np.max(np.abs(poles)))
+
+
+def _bandwidth_factor(lin: LinearSystem, Q, R, cap: float) -> float:
+    # The smallest rho >= 1 with fastest_pole(Q, rho R) <= cap: costlier inputs, slower poles
+    # (as rho -> inf they tend to the open loop's, at 0 and -2 k_e, so some rho always works).
+    if _fastest_pole(lin, Q, R) <= cap:
+        return 1.0
+    lo, hi = 0.0, 1.0  # log2 rho
+    while _fastest_pole(lin, Q, R * 2.0**hi) > cap:
+        lo, hi = hi, 2.0 * hi
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        if _fastest_pole(lin, Q, R * 2.0**mid) > cap:
+            lo = mid
+        else:
+            hi = mid
+    return float(2.0**hi)
 
 
 def hover_linearization(
