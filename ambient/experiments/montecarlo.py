@@ -7,7 +7,10 @@ with ``b1_d = e1``. It runs through [``ambient.simulate_batch``][] (fixed-step R
 ``dt = 0.005``, ``t`` in ``[0, 10]``, saved every 0.01 s). A trajectory has *recovered* when
 its position error ``|x - x_d|`` (m), its geodesic attitude angle to ``R_d`` (rad) and its rate
 ``|Omega|`` (rad/s) are all at or below 0.02 from some save time to the end; that time is its
-recovery time. The peak rotor thrust is the largest commanded rotor thrust ``max_i (A^-1 u)_i``
+recovery time. The attitude angle is measured off SO(3) too (the formula's value, within
+``arcsin(sqrt(5) d / 2)`` of the nearest rotation's angle at drift ``d``:
+[``Quadrotor.metrics``][ambient.quadrotor.Quadrotor.metrics]), so a run that drifts (``k_e = 0``
+on RK4) is judged on its errors, not failed by a NaN. The peak rotor thrust is the largest commanded rotor thrust ``max_i (A^-1 u)_i``
 over the save times (before any limits).
 
 **Fixed steps verified.** Every trajectory that does not recover on RK4 runs again on adaptive
@@ -26,7 +29,10 @@ states, so they are compared pairwise: McNemar's exact test on the runs one reco
 other does not, and the paired difference of the recovered fractions with its interval.
 
 Scenarios: ``nominal`` (plant = model, no limits, ``k_e = 1``); ``rotor_limits`` (plant rotors
-clipped to ``[0, f_max]``, thrust-to-weight 2); ``mismatch`` (plant mass and each principal
+limited to ``[0, f_max]``, thrust-to-weight 2, with the saturation-aware allocation
+``saturation="yaw_first"``: collective thrust and roll/pitch torque are kept and yaw torque is
+given up first, so Lee's yaw command, worth thousands of newtons per rotor from a tumbling
+start, no longer takes the thrust; it replaced plain per-rotor clipping); ``mismatch`` (plant mass and each principal
 moment of inertia scaled by independent factors uniform in ``[0.8, 1.2]``; the controllers
 keep the nominal values); ``k_e=0`` (the plant integrates without the constraint term; the
 ambient designs stay those for ``k_e = 1``, since ``k_e = 0`` has no LQR).
@@ -73,6 +79,9 @@ VERIFY_STEPS = 10
 RATE_RADIUS = 1.0
 #: Thrust-to-weight 2: each rotor gives at most half the hover weight.
 F_MAX = LEE_MASS * GRAVITY / 2
+#: The rotor-limited plant's allocation ([``Quadrotor``][ambient.quadrotor.Quadrotor]'s
+#: ``saturation``).
+SATURATION = "yaw_first"
 MISMATCH = 0.2
 ANGLE_BINS = np.arange(0.0, 181.0, 30.0)
 CONTROLLERS = ("lee", "lqr", "tvlqr", "lqi")
@@ -135,7 +144,7 @@ def _plants(scenario: str, n: int, seed: int) -> list[Quadrotor]:
     if scenario == "nominal":
         return [Quadrotor()] * n
     if scenario == "rotor_limits":
-        return [Quadrotor(f_max=F_MAX)] * n
+        return [Quadrotor(f_max=F_MAX, saturation=SATURATION)] * n
     if scenario == "mismatch":
         return sample_mismatched_plants(seed + 1, n)
     if scenario == "k_e=0":
@@ -423,6 +432,7 @@ def monte_carlo_comparison(
         "yaw_bins_deg": YAW_BINS.tolist(),
         "rate_radius": float(rate_radius),
         "f_max": F_MAX,
+        "saturation": SATURATION,
         "mismatch": MISMATCH,
     }
     return MonteCarloComparison(results, outcomes, rows, n, int(seed), settings)
