@@ -64,7 +64,8 @@ def correction_flow(theta, substeps: int) -> jax.Array:
     def body(_, M):
         return rk4_step(lambda X, w: X @ so3.hat(w), M, theta, h)
 
-    return jax.lax.fori_loop(0, substeps, body, jnp.eye(3, dtype=theta.dtype))
+    # Unrolled: a rolled loop inside the estimators' scan costs a third of a batched EKF step.
+    return jax.lax.fori_loop(0, substeps, body, jnp.eye(3, dtype=theta.dtype), unroll=True)
 
 
 class AmbientEKF(AbstractAttitudeEstimator):
