@@ -24,7 +24,10 @@ or ``diverged`` once it is 1 m off its path, else ``success``.
   position gains ``16 m``, ``5.6 m``);
   ``ambient_lqr`` (the hover LQR gain of
   [``default_weights``][ambient.quadrotor.default_weights] along the flat reference,
-  ``u = u_d(t) - K (x - x_d(t))``); ``ambient_tvlqr``
+  ``u = u_d(t) - K (x - x_d(t))``, with ``motor_time_constant = quad_params["tau_m"]``: the
+  design model has no motor lag, so the weights cap the fastest closed-loop pole at
+  ``1 / tau_m``, 14 rad/s for the Crazyflie's 72 ms motors, where it was 126 rad/s; the
+  Hummingbird's 5 ms motors leave its weights as they were); ``ambient_tvlqr``
   ([``tracking_tvlqr``][ambient.quadrotor.tracking_tvlqr], same weights, horizon one second past
   the flight).
 """
@@ -127,7 +130,9 @@ def rotorpy_designs(quad_params, reference, t_horizon: float) -> dict:
 
     limited = quadrotor_from_rotorpy(quad_params)  # its rotor headroom sizes the weights
     model = quadrotor_from_rotorpy(quad_params, rotor_limits=False)
-    Qw, Rw = default_weights(limited)
+    # The motors lag (quad_params' tau_m) where the design model has none: the weights cap the
+    # loop's fastest pole at 1 / tau_m.
+    Qw, Rw = default_weights(limited, motor_time_constant=quad_params.get("tau_m"))
     J = float(np.min(np.linalg.eigvalsh(np.asarray(model.inertia))))  # roll and pitch
     m = float(model.mass)
     k_R = quad_params.get("kp_att", KP_ATT) * J
