@@ -335,3 +335,22 @@ def test_reproduce_rotorpy_writes_every_controller_row(tmp_path):
     windy = {r["controller"]: float(r["max_err_x"]) for r in rows if r["wind"] != "none"}
     assert all(windy[c] != calm[c] for c in CONTROLLERS)  # the wind reaches the plant
     assert png.stat().st_size > 10_000
+
+
+@pytest.mark.slow  # compiles the hover linearization of rotorpy's layout (~16 s under load)
+def test_the_crazyflies_motor_lag_caps_the_designs_bandwidth_and_the_hummingbirds_does_not():
+    # What the rotorpy study designs with (quad_params' tau_m): the Crazyflie's 72 ms motors
+    # bring the hover LQR's fastest pole from about 126 rad/s to 1 / tau_m; the Hummingbird's
+    # 5 ms motors (200 rad/s) are faster than its loop, so its weights stay as they were.
+    for params, capped in ((CRAZYFLIE, True), (HUMMINGBIRD, False)):
+        model = RP.quadrotor_from_rotorpy(params)
+        Q0, R0 = Q.default_weights(model)
+        Qw, Rw = Q.default_weights(model, motor_time_constant=params["tau_m"])
+        free, cap = Q.hover_bandwidth(model, Q0, R0), 1.0 / params["tau_m"]
+        np.testing.assert_array_equal(Qw, Q0)
+        if capped:
+            assert free > 100.0
+            assert cap * (1 - 1e-6) <= Q.hover_bandwidth(model, Qw, Rw) <= cap * (1 + 1e-9)
+        else:
+            assert free < cap
+            np.testing.assert_array_equal(Rw, R0)
