@@ -1,5 +1,5 @@
-"""Monte-Carlo comparison of Lee's controller, ambient LQR, ambient TV-LQR and ambient LQI
-(LQR with integral action on the position) at hover.
+"""Monte-Carlo comparison of Lee's controller, ambient LQR and ambient LQI (LQR with integral
+action on the position) at hover; ambient TV-LQR on request.
 
 Every trajectory starts at rest at the origin (``x = v = 0``) with ``R(0)`` drawn uniformly
 (Haar) on SO(3) and ``Omega(0)`` uniformly in a ball, and is asked to hover at the origin
@@ -36,6 +36,12 @@ start, no longer takes the thrust; it replaced plain per-rotor clipping); ``mism
 moment of inertia scaled by independent factors uniform in ``[0.8, 1.2]``; the controllers
 keep the nominal values); ``k_e=0`` (the plant integrates without the constraint term; the
 ambient designs stay those for ``k_e = 1``, since ``k_e = 0`` has no LQR).
+
+**Why the TV-LQR is left out by default.** Along the hover reference the frozen linearization
+is the hover one at every time, so the TV-LQR's gain is the hover LQR's (past its horizon too;
+``tests/test_quadrotor.py``), and at ``n = 500`` its rows were the LQR's run for run. It costs
+the most to compile (its design and its chunk: about 40% of the compilation of ``ambient reproduce quadrotor-montecarlo --n 1``), so
+``DEFAULT_CONTROLLERS`` leaves it out; ``controllers=CONTROLLERS`` runs it.
 """
 
 from __future__ import annotations
@@ -84,7 +90,9 @@ F_MAX = LEE_MASS * GRAVITY / 2
 SATURATION = "yaw_first"
 MISMATCH = 0.2
 ANGLE_BINS = np.arange(0.0, 181.0, 30.0)
+#: Every controller the comparison can run, and those it runs by default (module docstring).
 CONTROLLERS = ("lee", "lqr", "tvlqr", "lqi")
+DEFAULT_CONTROLLERS = ("lee", "lqr", "lqi")
 CONTROLLER_LABELS = {"lee": "Lee", "lqr": "ambient LQR", "tvlqr": "ambient TV-LQR",
                      "lqi": "ambient LQI"}  # fmt: skip
 SCENARIOS = ("nominal", "rotor_limits", "mismatch", "k_e=0")
@@ -371,7 +379,7 @@ def monte_carlo_comparison(
     *,
     seed: int = 0,
     scenarios=SCENARIOS,
-    controllers=CONTROLLERS,
+    controllers=DEFAULT_CONTROLLERS,
     t1: float = T1,
     dt: float = DT,
     save_points: int = 1001,
@@ -383,7 +391,7 @@ def monte_carlo_comparison(
 
     **Arguments:** ``n`` trajectories per batch; ``seed`` for the initial states (and
     ``seed + 1`` for the mismatched plants); ``scenarios`` and ``controllers``, subsets of
-    ``SCENARIOS`` and ``CONTROLLERS``; ``t1``, ``dt`` and ``save_points``: RK4 on
+    ``SCENARIOS`` and ``CONTROLLERS`` (default ``DEFAULT_CONTROLLERS``); ``t1``, ``dt`` and ``save_points``: RK4 on
     ``[0, t1]`` with step ``dt``, saved at ``save_points`` equally spaced times; ``verify``:
     re-run RK4's failures on adaptive Tsit5 (module docstring).
 
