@@ -71,3 +71,32 @@ def test_joint_tuning_study_tunes_on_training_runs_and_compares_on_held_out_ones
     rows = s.rows()
     assert [r["gains"] for r in rows] == ["untuned", "tuned"] and rows[0]["n"] == 3
     assert s.cost_tuned != s.cost_untuned
+
+
+def test_quadrotor_rows_keep_the_header_and_rerun_alone(study, tmp_path):
+    import dataclasses
+
+    import ambient
+    from ambient.experiments import quadrotor_output_feedback_setup, run_quadrotor_output_feedback
+    from ambient.experiments.output_feedback import QUAD_CSV_HEADER, QUAD_DT, QUAD_TS
+
+    quad = run_quadrotor_output_feedback(n=2, seed=5, loops=((1, "lee", "lee"),))
+    write_output_feedback(dataclasses.replace(study, quadrotor=quad), tmp_path)
+    with open(tmp_path / "output_feedback.csv") as f:
+        lines = f.read().splitlines()
+    assert lines[0] == CSV_HEADER
+    rows = list(csv.DictReader(lines))
+    assert [r["plant"] for r in rows[len(LOOPS) :]] == ["quadrotor-case1"] * 2
+    assert [r["n"] for r in rows[len(LOOPS) :]] == ["2", "1"]
+    with open(tmp_path / "output_feedback_quadrotor.csv") as f:
+        detail = list(csv.DictReader(f))
+    assert list(detail[0]) == QUAD_CSV_HEADER.split(",")
+    # case 1 on the estimates ends within the 5 cm threshold; on the exact state within 1 cm
+    assert float(detail[0]["p95_final_position_error_m"]) < 0.05
+    assert float(detail[1]["median_final_position_error_m"]) < 0.01
+    # a row of the batch re-run alone (its own noise key, seed + 1) gives the same final state
+    plant, _, nav, x0 = quadrotor_output_feedback_setup(1, "lee")
+    alone = ambient.simulate(plant, nav.with_key(6), x0, QUAD_TS, solver=ambient.RK4(), dt=QUAD_DT)
+    batch = quad.batches[(1, "lee", "navigation_ekf")]
+    np.testing.assert_allclose(batch.final_metrics["err_x"][1], alone.metrics["err_x"][-1],
+                               rtol=0, atol=1e-12)  # fmt: skip

@@ -42,7 +42,8 @@ def build_parser() -> argparse.ArgumentParser:
         "Lee 2010's two cases with Lee's controller and the ambient designs; "
         "'quadrotor-montecarlo' compares them from uniform attitudes (heavy: minutes); "
         "'estimation' runs the attitude-estimation study (heavy: tens of minutes at n = 1000); "
-        "'output-feedback' closes Fig. 1's PD law on the ambient EKF and observer (heavy); "
+        "'output-feedback' closes Fig. 1's PD law on the ambient EKF and observer, and Lee's "
+        "cases on the navigation EKF (heavy); "
         "'rotorpy' flies rotorpy's vehicles with rotorpy's SE3Control and the ambient designs "
         "(needs the rotorpy extra; minutes).",
     )

@@ -48,7 +48,10 @@ def reproduce(which: str, out: str | Path, *, n: int | None = None, seed: int = 
         ``"estimation"`` writes those of ``reproduce_estimation`` (``n`` runs per estimator and
         scenario, default 1000); ``"output-feedback"`` writes ``output_feedback.png`` and
         ``output_feedback.csv`` ([``run_output_feedback``][ambient.experiments.run_output_feedback],
-        ``n`` default 1000, and ``seed``); ``"rotorpy"`` writes ``rotorpy.csv`` and ``rotorpy.png``
+        ``n`` default 1000, and ``seed``), with the quadrotor rows and
+        ``output_feedback_quadrotor.csv``
+        ([``run_quadrotor_output_feedback``][ambient.experiments.run_quadrotor_output_feedback],
+        ``min(n, 200)`` noise seeds); ``"rotorpy"`` writes ``rotorpy.csv`` and ``rotorpy.png``
     (``reproduce_rotorpy``). Returns the paths written."""
     from .. import plot
 
@@ -66,10 +69,19 @@ def reproduce(which: str, out: str | Path, *, n: int | None = None, seed: int = 
     if which == "rotorpy":
         return reproduce_rotorpy(out)
     if which == "output-feedback":
-        from ..experiments.output_feedback import run_output_feedback, write_output_feedback
+        import dataclasses
+
+        from ..experiments.output_feedback import (
+            QUAD_N,
+            run_output_feedback,
+            run_quadrotor_output_feedback,
+            write_output_feedback,
+        )
 
         study = run_output_feedback(n=1000 if n is None else n, seed=seed)
-        return write_output_feedback(study, out)
+        quad_n = QUAD_N if n is None else min(n, QUAD_N)
+        quad = run_quadrotor_output_feedback(n=quad_n, seed=seed)
+        return write_output_feedback(dataclasses.replace(study, quadrotor=quad), out)
     png, csv = out / f"{which}.png", out / f"{which}.csv"
     if which == "drift":
         runs = run_drift()

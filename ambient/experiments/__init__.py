@@ -40,9 +40,12 @@ from .montecarlo import tilt_table as tilt_table
 from .output_feedback import JointGains as JointGains
 from .output_feedback import JointTuningStudy as JointTuningStudy
 from .output_feedback import OutputFeedbackStudy as OutputFeedbackStudy
+from .output_feedback import QuadrotorOutputFeedback as QuadrotorOutputFeedback
 from .output_feedback import joint_tuning_study as joint_tuning_study
 from .output_feedback import output_feedback_setup as output_feedback_setup
+from .output_feedback import quadrotor_output_feedback_setup as quadrotor_output_feedback_setup
 from .output_feedback import run_output_feedback as run_output_feedback
+from .output_feedback import run_quadrotor_output_feedback as run_quadrotor_output_feedback
 from .output_feedback import write_output_feedback as write_output_feedback
 from .paper import METRIC_LABELS as METRIC_LABELS
 from .paper import PAPER_TS as PAPER_TS

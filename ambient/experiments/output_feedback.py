@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+from collections.abc import Callable
 from pathlib import Path
 
 import equinox as eqx
@@ -154,11 +155,11 @@ def write_output_feedback(study: OutputFeedbackStudy, out: Path) -> list[Path]:
 
     out = make_directory(out)
     csv_path, png = out / "output_feedback.csv", out / "output_feedback.png"
-    _write_csv(csv_path, CSV_HEADER, study.rows())
+    _write_csv(csv_path, CSV_HEADER, study.rows)
     paths = [png, csv_path]
     if study.quadrotor is not None:
         paths.append(out / "output_feedback_quadrotor.csv")
-        _write_csv(paths[-1], QUAD_CSV_HEADER, study.quadrotor.detail_rows())
+        _write_csv(paths[-1], QUAD_CSV_HEADER, study.quadrotor.detail_rows)
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4))
     for name in LOOPS:
         traj = study.fig1[name]
@@ -183,11 +184,12 @@ def write_output_feedback(study: OutputFeedbackStudy, out: Path) -> list[Path]:
     return paths
 
 
-def _write_csv(path: Path, header: str, rows: list[dict]) -> None:
+def _write_csv(path: Path, header: str, rows: Callable[[], list[dict]]) -> None:
+    # rows is called once the file is open, so a bad path is reported before any row is read
     with writing(path, "CSV file"), open(path, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=header.split(","))
         w.writeheader()
-        for row in rows:
+        for row in rows():
             w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()})
 
 
@@ -291,18 +293,21 @@ def quadrotor_output_feedback_setup(case: int, controller: str, seed: int = 0):
     return plant, full, nav, x0
 
 
-def run_quadrotor_output_feedback(n: int = QUAD_N, seed: int = 0) -> QuadrotorOutputFeedback:
-    """Every loop of ``QUAD_LOOPS`` from its case's start: on the navigation EKF with ``n``
+def run_quadrotor_output_feedback(
+    n: int = QUAD_N, seed: int = 0, *, loops=QUAD_LOOPS
+) -> QuadrotorOutputFeedback:
+    """Every loop of ``loops`` (``(case, controller, label)``, default ``QUAD_LOOPS``) from its
+    case's start: on the navigation EKF with ``n``
     noise keys ``seed, ..., seed + n - 1`` (the same initial state, so the rows differ only in
     the noise and the initial estimate's error), and once on the exact sampled state."""
     batches = {}
-    for case, controller, label in QUAD_LOOPS:
+    for case, controller, label in loops:
         plant, full, nav, x0 = quadrotor_output_feedback_setup(case, controller, seed)
-        for name, loops in (("navigation_ekf", [nav.with_key(seed + i) for i in range(n)]),
+        for name, ctrls in (("navigation_ekf", [nav.with_key(seed + i) for i in range(n)]),
                             ("exact", [full])):  # fmt: skip
-            x0s = np.tile(np.asarray(x0), (len(loops), 1))
+            x0s = np.tile(np.asarray(x0), (len(ctrls), 1))
             batches[(case, label, name)] = simulate_batch(
-                plant, loops if len(loops) > 1 else loops[0], x0s, QUAD_TS, solver=RK4(),
+                plant, ctrls if len(ctrls) > 1 else ctrls[0], x0s, QUAD_TS, solver=RK4(),
                 dt=QUAD_DT, threshold=QUAD_THRESHOLD_M, converge_on=["err_x"], progress=False,
             )  # fmt: skip
     return QuadrotorOutputFeedback(batches, n, seed)
