@@ -99,12 +99,14 @@ def test_filters_are_consistent(runs):
         assert lo < nees < hi, (name, nees, lo, hi)
 
 
+@pytest.mark.slow  # RMSE over many filter runs (the module fixture, 11 s)
 def test_ambient_ekf_is_as_accurate_as_the_mekf(runs):
     rmse = {k: np.sqrt(np.mean(v[1][:, 1000:] ** 2)) for k, v in runs.items()}
     assert rmse["ekf"] < 1.05 * rmse["mekf"], rmse
     assert np.rad2deg(rmse["mekf"]) < 3.0
 
 
+@pytest.mark.slow  # reads the filter runs; test_R_hat_stays_within_1e_6_of_SO3_over_100_s stays in the everyday run
 def test_ekf_estimate_is_pulled_back_to_SO3(runs):
     drift = runs["ekf"][2]
     # The update is a flow tangent to SO(3): only RK4's error leaves it, from the first step.

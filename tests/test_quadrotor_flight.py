@@ -108,6 +108,7 @@ def test_case_2_lee_turns_over_with_negative_thrust_first(out):
     assert "nearest rotation" in case2["notes"][0]
 
 
+@pytest.mark.slow  # two adaptive 10 s quadrotor flights (13 s)
 def test_rotor_limits_leave_lee_in_free_fall_in_case_2(limited_case_2, tmp_path):
     # Lee's initial command f < 0 asks every rotor for about -10.6 N; clipped to 0, no
     # thrust and no torque remain, so the vehicle falls upside down: x_3 = g t^2 / 2.
@@ -204,6 +205,7 @@ def _rk4_numpy(K, x_hover, u_hover, x0, dt, steps, every):
     return np.array(out)
 
 
+@pytest.mark.slow  # the Monte-Carlo end to end, with its adaptive re-run (16 s); its pieces are in test_quadrotor_montecarlo.py
 def test_monte_carlo_records_the_peak_rotor_thrust_of_each_trajectory():
     mc = EX.monte_carlo_comparison(
         4, seed=1, scenarios=("nominal",), controllers=("lqr",), t1=2.0, save_points=41

@@ -97,7 +97,14 @@ def _raw_adaptive(controller, x0, max_steps):
     )
 
 
-@pytest.mark.parametrize("law", [SlowIsNaN(PD), TurnedIsInf(PD)], ids=["nan", "inf"])
+# The inf fault goes through the same stall as the NaN one (10 s each): it runs in the slow set.
+@pytest.mark.parametrize(
+    "law",
+    [
+        pytest.param(SlowIsNaN(PD), id="nan"),
+        pytest.param(TurnedIsInf(PD), id="inf", marks=pytest.mark.slow),
+    ],
+)
 def test_an_adaptive_run_stalling_on_unsaved_nan_is_non_finite(law):
     # The mechanism: diffrax rejects every step into the NaN and stalls until max_steps;
     # the saved states are finite up to the stall, inf (not reached) after it.

@@ -244,6 +244,7 @@ def test_a_failed_trajectory_costs_nan_not_a_low_number(x0s):
     assert np.isnan(float(cost(BODY, stiff)))
 
 
+@pytest.mark.slow  # reverse mode through a Riccati solve and a Monte-Carlo cost, against central differences (15 s)
 def test_lqr_tuning_gradient_agrees_with_central_differences_and_tuning_lowers_the_cost(cost):
     lin, sf = LIN, LQR
     par = ambient.LQRWeights(lin, Q0, np.eye(3))

@@ -56,6 +56,7 @@ def test_a_failed_row_costs_the_penalty_with_zero_gradient_and_is_counted(sample
     np.testing.assert_allclose(g, 3 / n * g_ref, rtol=0, atol=1e-9)
 
 
+@pytest.mark.slow  # tune end to end through a differentiable Riccati solve (12 s); the cost-level test above stays in the everyday run
 def test_tune_runs_through_failures_and_counts_them(samples):
     _, planted = samples
     robust = ambient.MonteCarloCost(planted, TS, dt=DT, failure_cost=PENALTY)
