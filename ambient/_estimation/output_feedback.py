@@ -298,7 +298,7 @@ def _check_navigation_parts(system, controller, estimator, sensors, specific_for
     if not callable(specific_force):
         raise ArgumentTypeError(
             "specific_force must be a function (x, u) -> the accelerometer's specific force "
-            f"in the body frame, shape (3,), e.g. Quadrotor().specific_force; got "
+            f"in the body frame, shape (3,), such as the plant's own specific-force method; got "
             f"{describe(specific_force)}."
         )
     layout = system.layout
