@@ -80,6 +80,7 @@ def noisy_runs(ekf):
     return tuple(np.asarray(a) for a in jax.jit(jax.vmap(one))(keys))
 
 
+@pytest.mark.slow  # 50 noisy filter runs (13 s), as the attitude filters' consistency tests
 def test_noisy_hover_errors_are_bounded_and_nees_is_consistent(noisy_runs):
     errs, nees, drift = noisy_runs
     late = np.abs(errs[:, N // 2 :])
