@@ -5,12 +5,14 @@ from __future__ import annotations
 
 import jax
 import numpy as np
+import pytest
 
 from ambient import estimation as est
 
 DEG = np.pi / 180
 
 
+@pytest.mark.slow  # four 60-s filter runs (8 s); the 1,000-run study measures the same
 def test_bias_is_estimated_by_every_estimator():
     sensors = est.benchmark_sensors(bias_std=DEG)
     clean = sensors.noiseless()

@@ -106,7 +106,7 @@ def test_ambient_ekf_is_as_accurate_as_the_mekf(runs):
     assert np.rad2deg(rmse["mekf"]) < 3.0
 
 
-@pytest.mark.slow  # reads the filter runs; test_R_hat_stays_within_1e_6_of_SO3_over_100_s stays in the everyday run
+@pytest.mark.slow  # reads the filter runs
 def test_ekf_estimate_is_pulled_back_to_SO3(runs):
     drift = runs["ekf"][2]
     # The update is a flow tangent to SO(3): only RK4's error leaves it, from the first step.
@@ -179,6 +179,7 @@ def hundred_seconds():
     return {k_e: np.asarray(estimates(est.AmbientEKF(SENSORS, k_e=k_e))) for k_e in (1.0, 0.0)}
 
 
+@pytest.mark.slow  # 100-s filter runs (11 s); the flow and damping tests above stay in the everyday run
 def test_R_hat_stays_within_1e_6_of_SO3_over_100_s(hundred_seconds):
     def drift(R):
         return np.linalg.norm(np.einsum("...ji,...jk->...ik", R, R) - np.eye(3), axis=(-2, -1))

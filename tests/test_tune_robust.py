@@ -34,16 +34,26 @@ def samples():
     return good, np.vstack([good, bad])
 
 
-def test_a_failed_row_costs_the_penalty_with_zero_gradient_and_is_counted(samples):
+def test_a_failed_row_costs_the_penalty_and_is_counted(samples):
     good, planted = samples
     plain = ambient.MonteCarloCost(planted, TS, dt=DT)
-    assert np.isnan(float(plain(BODY, LQR)))  # the planted row does fail
+    per_plain = np.asarray(plain.per_trajectory(BODY, LQR))
+    assert np.isnan(float(plain(BODY, LQR))) and np.isnan(per_plain[3])  # the row does fail
     robust = ambient.MonteCarloCost(planted, TS, dt=DT, failure_cost=PENALTY)
-    value, (_, g_ctrl), status = robust.value_grad_and_status(BODY, LQR)
-    assert status[:3].tolist() == ["success"] * 3 and status[3] != "success"
+    assert robust.status(BODY, LQR)[:3].tolist() == ["success"] * 3
     assert robust.failures(BODY, LQR) == 1
     per = np.asarray(robust.per_trajectory(BODY, LQR))
     assert per[3] == PENALTY and np.all(np.isfinite(per))
+    # The good rows cost what the plain cost gives them (same runs, no penalty).
+    np.testing.assert_allclose(per[:3], per_plain[:3], rtol=1e-12)
+
+
+@pytest.mark.slow  # reverse mode through both costs (16 s); the forward test above stays
+def test_a_failed_row_has_zero_gradient(samples):
+    good, planted = samples
+    robust = ambient.MonteCarloCost(planted, TS, dt=DT, failure_cost=PENALTY)
+    value, (_, g_ctrl), status = robust.value_grad_and_status(BODY, LQR)
+    assert status[:3].tolist() == ["success"] * 3 and status[3] != "success"
 
     reference = ambient.MonteCarloCost(good, TS, dt=DT)
     ref_value, (_, ref_ctrl) = reference.value_and_grad(BODY, LQR)
