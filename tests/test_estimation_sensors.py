@@ -48,19 +48,21 @@ def test_benchmark_noise_levels(bench):
 
 
 def test_scenarios_are_reproducible_from_the_key():
-    a = est.bias_scenario(jax.random.PRNGKey(7), duration=1.0)
-    b = est.bias_scenario(jax.random.PRNGKey(7), duration=1.0)
-    c = est.bias_scenario(jax.random.PRNGKey(8), duration=1.0)
+    # One compiled program for all of it: keys 7, 7, 8, then 2000 draws for the bias's spread.
+    keys = jnp.concatenate(
+        [
+            jnp.stack([jax.random.PRNGKey(k) for k in (7, 7, 8)]),
+            jax.random.split(jax.random.PRNGKey(0), 2000),
+        ]
+    )
+    scs = jax.jit(jax.vmap(lambda k: est.bias_scenario(k, duration=1.0)))(keys)
+    a, b, c = (jax.tree_util.tree_map(lambda v, i=i: v[i], scs) for i in range(3))
     np.testing.assert_array_equal(np.asarray(a.data.gyro), np.asarray(b.data.gyro))
     assert np.abs(np.asarray(a.data.gyro - c.data.gyro)).max() > 1e-3
     # The bias is constant over a run, and drawn with 1 deg/s per axis.
     bias = np.asarray(a.bias)
     np.testing.assert_array_equal(bias, np.broadcast_to(bias[0], bias.shape))
-    draws = np.asarray(
-        jax.vmap(lambda k: est.bias_scenario(k, duration=0.02).bias[0])(
-            jax.random.split(jax.random.PRNGKey(0), 2000)
-        )
-    )
+    draws = np.asarray(scs.bias[3:, 0])
     assert abs(draws.std() / DEG - 1) < 0.05
 
 

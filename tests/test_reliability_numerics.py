@@ -97,14 +97,10 @@ def _raw_adaptive(controller, x0, max_steps):
     )
 
 
-# The inf fault goes through the same stall as the NaN one (10 s each): it runs in the slow set.
-@pytest.mark.parametrize(
-    "law",
-    [
-        pytest.param(SlowIsNaN(PD), id="nan"),
-        pytest.param(TurnedIsInf(PD), id="inf", marks=pytest.mark.slow),
-    ],
-)
+# Three compilations and a solve stalled to max_steps, 10-13 s each: the slow set. The
+# everyday run keeps test_reliability_controller.py's NaN-turning controller (adaptive and fixed).
+@pytest.mark.slow
+@pytest.mark.parametrize("law", [SlowIsNaN(PD), TurnedIsInf(PD)], ids=["nan", "inf"])
 def test_an_adaptive_run_stalling_on_unsaved_nan_is_non_finite(law):
     # The mechanism: diffrax rejects every step into the NaN and stalls until max_steps;
     # the saved states are finite up to the stall, inf (not reached) after it.
