@@ -17,14 +17,24 @@ from ambient._tune.tune import loss_and_grad
 from ambient.experiments import TuningOutcome, tuned_against_untuned
 
 QUAD = qr.Quadrotor()
-LQR, _ = qr.hover_lqr(QUAD)
-LEE = qr.LeeController(qr.hover_reference(QUAD), QUAD)
 TS = np.linspace(0.0, 0.5, 26)
 DT = 0.01
 
 
 def _rotation(axis, angle):
     return ambient.so3.exp(np.asarray(axis, dtype=float) / np.linalg.norm(axis) * angle)
+
+
+# The designs are fixtures, not module constants: building Lee's controller checks its
+# reference (compilations), which a worker collecting this file without running it need not pay.
+@pytest.fixture(scope="module")
+def lqr_ctrl():
+    return qr.hover_lqr(QUAD)[0]
+
+
+@pytest.fixture(scope="module")
+def lee_ctrl():
+    return qr.LeeController(qr.hover_reference(QUAD), QUAD)
 
 
 @pytest.fixture(scope="module")
@@ -39,34 +49,34 @@ def cost():
     return ambient.MonteCarloCost(x0s, TS, dt=DT, running_cost=ell, failure_cost=1e3)
 
 
-def test_theta_zero_gives_back_the_starting_controllers():
+def test_theta_zero_gives_back_the_starting_controllers(lqr_ctrl, lee_ctrl):
     par = qr.HoverLQRWeights(QUAD)
-    theta = par.init(QUAD, LQR)
+    theta = par.init(QUAD, lqr_ctrl)
     Q, R = par.weights(theta)
     Q0, R0 = qr.default_weights(QUAD)
     assert np.array_equal(np.asarray(Q), Q0) and np.array_equal(np.asarray(R), R0)
-    _, ctrl = par.apply(theta, QUAD, LQR)
-    np.testing.assert_allclose(np.asarray(ctrl.K), np.asarray(LQR.K), rtol=1e-10, atol=1e-10)
-    assert np.array_equal(np.asarray(ctrl.x0), np.asarray(LQR.x0))
+    _, ctrl = par.apply(theta, QUAD, lqr_ctrl)
+    np.testing.assert_allclose(np.asarray(ctrl.K), np.asarray(lqr_ctrl.K), rtol=1e-10, atol=1e-10)
+    assert np.array_equal(np.asarray(ctrl.x0), np.asarray(lqr_ctrl.x0))
     par.check(QUAD, ctrl)
 
     lee = qr.LeeGains()
-    _, ctrl = lee.apply(lee.init(QUAD, LEE), QUAD, LEE)
+    _, ctrl = lee.apply(lee.init(QUAD, lee_ctrl), QUAD, lee_ctrl)
     for k in ("k_x", "k_v", "k_R", "k_Omega"):
-        assert float(getattr(ctrl, k)) == float(getattr(LEE, k))
+        assert float(getattr(ctrl, k)) == float(getattr(lee_ctrl, k))
     # A step in theta scales the gains by its exponential.
-    _, scaled = lee.apply({"k_x": 0.5, "k_v": 0.0, "k_R": -1.0, "k_Omega": 0.0}, QUAD, LEE)
-    np.testing.assert_allclose(float(scaled.k_x), float(LEE.k_x) * np.exp(0.5), rtol=1e-15)
-    np.testing.assert_allclose(float(scaled.k_R), float(LEE.k_R) * np.exp(-1.0), rtol=1e-15)
+    _, scaled = lee.apply({"k_x": 0.5, "k_v": 0.0, "k_R": -1.0, "k_Omega": 0.0}, QUAD, lee_ctrl)
+    np.testing.assert_allclose(float(scaled.k_x), float(lee_ctrl.k_x) * np.exp(0.5), rtol=1e-15)
+    np.testing.assert_allclose(float(scaled.k_R), float(lee_ctrl.k_R) * np.exp(-1.0), rtol=1e-15)
 
 
-def test_the_parametrizations_refuse_the_other_controller():
+def test_the_parametrizations_refuse_the_other_controller(lqr_ctrl, lee_ctrl):
     with pytest.raises(ambient.ArgumentTypeError, match="StateFeedback"):
-        qr.HoverLQRWeights(QUAD).init(QUAD, LEE)
+        qr.HoverLQRWeights(QUAD).init(QUAD, lee_ctrl)
     with pytest.raises(ambient.ArgumentTypeError, match="LeeController"):
-        qr.LeeGains().init(QUAD, LQR)
+        qr.LeeGains().init(QUAD, lqr_ctrl)
     with pytest.raises(ambient.ArgumentTypeError, match="Quadrotor"):
-        qr.HoverLQRWeights(LQR)
+        qr.HoverLQRWeights(lqr_ctrl)
     with pytest.raises(ambient.ShapeError, match="diagonal"):
         qr.HoverLQRWeights(QUAD, Q=np.ones((18, 18)) + 18 * np.eye(18))
 
@@ -90,13 +100,13 @@ def _directional_check(par, controller, cost, seed):
 
 
 @pytest.mark.slow  # compiles the quadrotor cost and its gradient
-def test_hover_lqr_weight_gradient_matches_central_differences(cost):
-    _directional_check(qr.HoverLQRWeights(QUAD), LQR, cost, seed=0)
+def test_hover_lqr_weight_gradient_matches_central_differences(cost, lqr_ctrl):
+    _directional_check(qr.HoverLQRWeights(QUAD), lqr_ctrl, cost, seed=0)
 
 
 @pytest.mark.slow  # compiles the quadrotor cost and its gradient for Lee's controller
-def test_lee_gain_gradient_matches_central_differences(cost):
-    _directional_check(qr.LeeGains(), LEE, cost, seed=1)
+def test_lee_gain_gradient_matches_central_differences(cost, lee_ctrl):
+    _directional_check(qr.LeeGains(), lee_ctrl, cost, seed=1)
 
 
 @pytest.mark.slow  # an end-to-end tuning study, tiny: compiles the cost, its gradient, a batch
