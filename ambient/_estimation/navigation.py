@@ -39,7 +39,6 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._core.layout import Component, StateLayout
-from .._core.system import AbstractSystem
 from .._errors import ArgumentTypeError, NonFiniteError, SampleRateError, ShapeError
 from .._linalg import spd_solve
 from .._simulation.solvers import RK4
@@ -56,6 +55,7 @@ from ..manifolds import so3
 from ..manifolds.so3_constraint import SO3Constraint, check_gain
 from .base import direction_noise, joseph_update
 from .ekf import correction_flow, tangent_basis
+from .process import AbstractProcess
 from .sensors import SensorModel, check_initial_estimate
 
 
@@ -64,7 +64,7 @@ def _layout(bias: bool) -> StateLayout:
     return StateLayout(tuple(comps + ([Component.euclidean("b", 3)] if bias else [])))
 
 
-class NavigationKinematics(AbstractSystem):
+class NavigationKinematics(AbstractProcess):
     """Strapdown kinematics in R^3 x R^3 x R^{3x3} (x R^3) (module docstring).
 
     State ``(p, v, R.reshape(9)[, b])``, shape ``(15,)`` or ``(18,)``; input the IMU sample
@@ -107,16 +107,6 @@ class NavigationKinematics(AbstractSystem):
         dR = R @ so3.hat(u[:3] - b)
         rest = [jnp.zeros(3)] if self.estimate_bias else []
         return jnp.concatenate([parts["v"], self.gravity + R @ u[3:], dR.reshape(9)] + rest)
-
-    def metrics(self, x, x_ref) -> dict[str, jax.Array]:
-        return self.standard_metrics(x, x_ref)
-
-    def input_metrics(self, x, u) -> dict[str, jax.Array]:
-        return {}
-
-    def state_margin(self, x, x_ref) -> jax.Array:
-        """No state bounds: ``inf``."""
-        return jnp.asarray(jnp.inf)
 
 
 class NavigationSensors(eqx.Module):

@@ -21,7 +21,9 @@ the same initial state draws the same noise: the same trajectory.
 
 from __future__ import annotations
 
+import abc
 from collections.abc import Callable
+from typing import Any
 
 import equinox as eqx
 import jax
@@ -110,7 +112,71 @@ def _check_parts(system, controller, estimator, sensors, rate, rotation, angular
         )
 
 
-class OutputFeedback(AbstractSampledController):
+class _EstimateLoop(AbstractSampledController):
+    """What ``OutputFeedback`` and ``NavigationFeedback`` share: the controller state
+    ``z = (k, key, estimator state, last sensor sample, x_hat, u, controller state)``, the
+    held input, per-trajectory keys and the readers of ``z``. A subclass gives the estimator
+    state's template, the width of the held sample and ``discrete_update``."""
+
+    controller: eqx.AbstractVar[AbstractController]
+    sensors: eqx.AbstractVar[Any]  # a SensorModel or NavigationSensors: both have dt
+    key: eqx.AbstractVar[jax.Array]
+    layout: eqx.AbstractVar[StateLayout]
+    input_dim: eqx.AbstractVar[int]
+
+    @abc.abstractmethod
+    def _template(self) -> eqx.Module:
+        """The estimator state's shape (its flattening is the block of ``z`` it takes)."""
+
+    @abc.abstractmethod
+    def _sample_width(self) -> int:
+        """The size of the sensor sample held from one period to the next."""
+
+    # -- per-trajectory keys ---------------------------------------------------------------
+    def with_key(self, key):
+        """The same loop with another noise key (an int seed or a PRNG key)."""
+        return eqx.tree_at(lambda c: c.key, self, _key_data(key))
+
+    def row_key(self, x0) -> jax.Array:
+        """The noise key of the trajectory from ``x0`` (shape ``(n,)``): ``key`` folded with
+        each 32-bit word of ``x0``, as key data (uint32, shape ``(2,)``)."""
+        return _row_key(self.key, x0)
+
+    # -- the controller state ----------------------------------------------------------------
+    def _sizes(self) -> tuple[int, int, int]:
+        e = ravel_pytree(self._template())[0].shape[0]
+        return e, self.layout.size, self.input_dim
+
+    def _split(self, z):
+        e, n, m = self._sizes()
+        cuts = np.cumsum([1, 2, e, self._sample_width(), n, m])
+        k, key, est, sample, xhat, u, zc = jnp.split(z, cuts)
+        return k[0], key, est, sample, xhat, u, zc
+
+    def sample_period(self) -> float:
+        return self.sensors.dt
+
+    def estimate(self, z):
+        """The estimator's state held in the controller state ``z`` (shape ``(p,)``)."""
+        return ravel_pytree(self._template())[1](self._split(z)[2])
+
+    def state_estimate(self, z) -> jax.Array:
+        """``x_hat``, the state the inner controller sees, shape ``(n,)``."""
+        return self._split(z)[4]
+
+    def __call__(self, t, x, z):
+        return self._split(z)[5]
+
+    def state_rate(self, t, x, z):
+        xhat, zc = self._split(z)[4], self._split(z)[6]
+        held = jnp.zeros(z.shape[0] - zc.shape[0])
+        return jnp.concatenate([held, self.controller.state_rate(t, xhat, zc)])
+
+    def reference(self, t):
+        return self.controller.reference(t)
+
+
+class OutputFeedback(_EstimateLoop):
     """``controller`` closed on ``estimator``'s estimate from ``sensors`` sampled every
     ``sensors.dt`` (module docstring).
 
@@ -186,51 +252,21 @@ class OutputFeedback(AbstractSampledController):
         self.layout, self.input_dim = system.layout, int(system.input_dim)
         self.rotation, self.angular_velocity = rotation, angular_velocity
 
-    # -- per-trajectory keys ---------------------------------------------------------------
-    def with_key(self, key) -> OutputFeedback:
-        """The same loop with another noise key (an int seed or a PRNG key)."""
-        return eqx.tree_at(lambda c: c.key, self, _key_data(key))
-
-    # -- the controller state ----------------------------------------------------------------
     def _template(self) -> EstimatorState:
         if self.estimator is None:
             return EstimatorState(jnp.eye(3), jnp.zeros(3), jnp.zeros((0, 0)))
         return self.estimator.init(jnp.eye(3), self.P0)
 
-    def _sizes(self) -> tuple[int, int, int, int]:
-        e = ravel_pytree(self._template())[0].shape[0]
-        return e, self.layout.size, self.input_dim, self.controller.init_state().shape[0]
-
-    def _split(self, z):
-        e, n, m, _ = self._sizes()
-        cuts = np.cumsum([1, 2, e, 3, n, m])
-        k, key, est, gyro, xhat, u, zc = jnp.split(z, cuts)
-        return k[0], key, est, gyro, xhat, u, zc
+    def _sample_width(self) -> int:
+        return 3  # the gyro
 
     def init_state(self) -> jax.Array:
         """Placeholders (sample count 0); the sample at ``ts[0]`` fills them."""
-        e, n, m, _ = self._sizes()
+        e, n, m = self._sizes()
         est = ravel_pytree(self._template())[0]
         return jnp.concatenate(
             [jnp.zeros(3), est, jnp.zeros(3 + n + m), self.controller.init_state()]
         )
-
-    def sample_period(self) -> float:
-        return self.sensors.dt
-
-    def estimate(self, z) -> EstimatorState:
-        """The estimator's state held in the controller state ``z`` (shape ``(p,)``)."""
-        est = self._split(z)[2]
-        return ravel_pytree(self._template())[1](est)
-
-    def state_estimate(self, z) -> jax.Array:
-        """``x_hat``, the state the inner controller sees, shape ``(n,)``."""
-        return self._split(z)[4]
-
-    def row_key(self, x0) -> jax.Array:
-        """The noise key of the trajectory from ``x0`` (shape ``(n,)``): ``key`` folded with
-        each 32-bit word of ``x0``, as key data (uint32, shape ``(2,)``)."""
-        return _row_key(self.key, x0)
 
     def discrete_update(self, t, x, z):
         k, key, est_flat, gyro_prev, _, _, zc = self._split(z)
@@ -266,17 +302,6 @@ class OutputFeedback(AbstractSampledController):
         u = self.controller(t, x_hat, zc)
         key_f = key.astype(jnp.float64)
         return jnp.concatenate([(k + 1)[None], key_f, est_flat, gyro, x_hat, u, zc])
-
-    def __call__(self, t, x, z):
-        return self._split(z)[5]
-
-    def state_rate(self, t, x, z):
-        xhat, zc = self._split(z)[4], self._split(z)[6]
-        held = jnp.zeros(z.shape[0] - zc.shape[0])
-        return jnp.concatenate([held, self.controller.state_rate(t, xhat, zc)])
-
-    def reference(self, t):
-        return self.controller.reference(t)
 
 
 def _check_navigation_parts(system, controller, estimator, sensors, specific_force, names):
@@ -323,7 +348,7 @@ def _check_navigation_parts(system, controller, estimator, sensors, specific_for
         )
 
 
-class NavigationFeedback(AbstractSampledController):
+class NavigationFeedback(_EstimateLoop):
     """``controller`` closed on a [``NavigationEKF``][ambient.estimation.NavigationEKF]'s
     position, velocity and attitude estimates from an IMU, a position fix and direction
     sensors sampled every ``sensors.dt``: the sibling of
@@ -409,45 +434,19 @@ class NavigationFeedback(AbstractSampledController):
         )
         self.layout, self.input_dim, self.names = system.layout, int(system.input_dim), names
 
-    def with_key(self, key) -> NavigationFeedback:
-        """The same loop with another noise key (an int seed or a PRNG key)."""
-        return eqx.tree_at(lambda c: c.key, self, _key_data(key))
-
     def _template(self) -> NavigationState:
         if self.estimator is None:
             return NavigationState(jnp.zeros(0), jnp.zeros((0, 0)))
         n = self.estimator.process.state_dim
         return NavigationState(jnp.zeros(n), jnp.zeros((n, n)))
 
-    def _sizes(self) -> tuple[int, int, int]:
-        e = ravel_pytree(self._template())[0].shape[0]
-        return e, self.layout.size, self.input_dim
-
-    def _split(self, z):
-        e, n, m = self._sizes()
-        cuts = np.cumsum([1, 2, e, 6, n, m])
-        k, key, est, imu, xhat, u, zc = jnp.split(z, cuts)
-        return k[0], key, est, imu, xhat, u, zc
+    def _sample_width(self) -> int:
+        return 6  # the gyro and the accelerometer
 
     def init_state(self) -> jax.Array:
         """Placeholders (sample count 0); the sample at ``ts[0]`` fills them."""
         e, n, m = self._sizes()
         return jnp.concatenate([jnp.zeros(3 + e + 6 + n + m), self.controller.init_state()])
-
-    def sample_period(self) -> float:
-        return self.sensors.dt
-
-    def estimate(self, z) -> NavigationState:
-        """The filter's state held in the controller state ``z``."""
-        return ravel_pytree(self._template())[1](self._split(z)[2])
-
-    def state_estimate(self, z) -> jax.Array:
-        """``x_hat``, the state the inner controller sees, shape ``(n,)``."""
-        return self._split(z)[4]
-
-    def row_key(self, x0) -> jax.Array:
-        """The noise key of the trajectory from ``x0``, as in ``OutputFeedback``."""
-        return _row_key(self.key, x0)
 
     def discrete_update(self, t, x, z):
         k, key, est_flat, imu_prev, _, u_prev, zc = self._split(z)
@@ -493,14 +492,3 @@ class NavigationFeedback(AbstractSampledController):
         u = self.controller(t, x_hat, zc)
         key_f = key.astype(jnp.float64)
         return jnp.concatenate([(k + 1)[None], key_f, est_flat, imu, x_hat, u, zc])
-
-    def __call__(self, t, x, z):
-        return self._split(z)[5]
-
-    def state_rate(self, t, x, z):
-        xhat, zc = self._split(z)[4], self._split(z)[6]
-        held = jnp.zeros(z.shape[0] - zc.shape[0])
-        return jnp.concatenate([held, self.controller.state_rate(t, xhat, zc)])
-
-    def reference(self, t):
-        return self.controller.reference(t)

@@ -28,15 +28,9 @@ def _layout(bias: bool) -> StateLayout:
     return StateLayout(tuple(comps))
 
 
-class _SO3Part(AbstractSystem):
-    """The SO(3) constraint on the component ``R`` (first in the layout), composed; the
-    standard metrics; no input metrics."""
-
-    k_e: eqx.AbstractVar[jax.Array]
-
-    @property
-    def manifold(self) -> SO3Constraint:
-        return SO3Constraint(self.k_e)
+class AbstractProcess(AbstractSystem):
+    """What the estimators' process models share (here and ``navigation.py``): the standard
+    metrics, no input metrics, no state bounds."""
 
     def metrics(self, x, x_ref) -> dict[str, jax.Array]:
         return self.standard_metrics(x, x_ref)
@@ -47,6 +41,16 @@ class _SO3Part(AbstractSystem):
     def state_margin(self, x, x_ref) -> jax.Array:
         """No state bounds: ``inf``."""
         return jnp.asarray(jnp.inf)
+
+
+class _SO3Part(AbstractProcess):
+    """The SO(3) constraint on the component ``R`` (first in the layout), composed."""
+
+    k_e: eqx.AbstractVar[jax.Array]
+
+    @property
+    def manifold(self) -> SO3Constraint:
+        return SO3Constraint(self.k_e)
 
 
 class AttitudeKinematics(_SO3Part):
