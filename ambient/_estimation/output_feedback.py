@@ -67,17 +67,39 @@ def _row_key(key, x0) -> jax.Array:
     return jax.random.key_data(key)
 
 
-def _check_parts(system, controller, estimator, sensors, rate, rotation, angular_velocity):
-    """Raise unless the parts of an output-feedback loop fit together (``OutputFeedback``)."""
-    for obj, kind, name in (
-        (system, AbstractSystem, "system"),
-        (controller, AbstractController, "controller"),
-        (sensors, SensorModel, "sensors"),
-    ):
+def _check_kinds(*triples) -> None:
+    for obj, kind, name in triples:
         if not isinstance(obj, kind):
             raise ArgumentTypeError(
                 f"{name} must be an ambient {kind.__name__}, got {describe(obj)}."
             )
+
+
+def _check_same_period(estimator, sensors) -> None:
+    if estimator is not None and not np.isclose(
+        estimator.sensors.dt, sensors.dt, rtol=1e-12, atol=0.0
+    ):
+        raise SampleRateError(
+            f"the estimator was built for dt = {estimator.sensors.dt!r} s but the sensors "
+            f"are sampled every {sensors.dt!r} s; build both with the same dt."
+        )
+
+
+def _refuse_random_walk(bias: str, loop: str) -> None:
+    if bias == "random_walk":
+        raise ArgumentError(
+            f"{loop} draws a 'zero' or 'constant' gyro bias; a random-walk bias "
+            "is not supported in the loop yet (use bias='constant')."
+        )
+
+
+def _check_parts(system, controller, estimator, sensors, rate, rotation, angular_velocity):
+    """Raise unless the parts of an output-feedback loop fit together (``OutputFeedback``)."""
+    _check_kinds(
+        (system, AbstractSystem, "system"),
+        (controller, AbstractController, "controller"),
+        (sensors, SensorModel, "sensors"),
+    )
     if estimator is not None and not isinstance(estimator, AbstractAttitudeEstimator):
         raise ArgumentTypeError(
             "estimator must be an ambient.estimation estimator (AmbientEKF, "
@@ -98,18 +120,8 @@ def _check_parts(system, controller, estimator, sensors, rate, rotation, angular
                 f"rate = {rate!r} Hz but the sensors are sampled every {sensors.dt!r} s; "
                 f"build them with SensorModel(..., dt={1.0 / rate!r}) or drop rate=."
             )
-    if estimator is not None and not np.isclose(
-        estimator.sensors.dt, sensors.dt, rtol=1e-12, atol=0.0
-    ):
-        raise SampleRateError(
-            f"the estimator was built for dt = {estimator.sensors.dt!r} s but the sensors "
-            f"are sampled every {sensors.dt!r} s; build both with the same dt."
-        )
-    if sensors.bias == "random_walk":
-        raise ArgumentError(
-            "output feedback draws a 'zero' or 'constant' gyro bias; a random-walk bias "
-            "is not supported in the loop yet (use bias='constant')."
-        )
+    _check_same_period(estimator, sensors)
+    _refuse_random_walk(sensors.bias, "output feedback")
 
 
 class _EstimateLoop(AbstractSampledController):
@@ -306,15 +318,11 @@ class OutputFeedback(_EstimateLoop):
 
 def _check_navigation_parts(system, controller, estimator, sensors, specific_force, names):
     """Raise unless the parts of a navigation loop fit together (``NavigationFeedback``)."""
-    for obj, kind, name in (
+    _check_kinds(
         (system, AbstractSystem, "system"),
         (controller, AbstractController, "controller"),
         (sensors, NavigationSensors, "sensors"),
-    ):
-        if not isinstance(obj, kind):
-            raise ArgumentTypeError(
-                f"{name} must be an ambient {kind.__name__}, got {describe(obj)}."
-            )
+    )
     if estimator is not None and not isinstance(estimator, NavigationEKF):
         raise ArgumentTypeError(
             f"estimator must be an ambient.estimation.NavigationEKF or None, got "
@@ -336,16 +344,8 @@ def _check_navigation_parts(system, controller, estimator, sensors, specific_for
                 f"{layout.describe()} Name them with position=..., velocity=..., "
                 "rotation=..., angular_velocity=..."
             )
-    if estimator is not None and not np.isclose(estimator.sensors.dt, sensors.dt, rtol=1e-12):
-        raise SampleRateError(
-            f"the estimator was built for dt = {estimator.sensors.dt!r} s but the sensors "
-            f"are sampled every {sensors.dt!r} s; build both with the same dt."
-        )
-    if sensors.directions.bias == "random_walk":
-        raise ArgumentError(
-            "navigation feedback draws a 'zero' or 'constant' gyro bias; a random-walk bias "
-            "is not supported in the loop yet (use bias='constant')."
-        )
+    _check_same_period(estimator, sensors)
+    _refuse_random_walk(sensors.directions.bias, "navigation feedback")
 
 
 class NavigationFeedback(_EstimateLoop):
