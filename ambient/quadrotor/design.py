@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.linalg
+import scipy.optimize
 
 from .._design.checks import weight_matrix
 from .._design.feedback import StateFeedback, TimeVaryingStateFeedback
@@ -80,8 +81,8 @@ def default_weights(
     motors that lag as ``1 / (tau_m s + 1)``, which the design model lacks: when the hover LQR
     of these weights has a pole faster than ``1 / tau_m`` (by modulus, over the modes feedback
     can move; the six at ``-2 k_e`` it cannot), ``R_u`` is scaled up by the smallest factor
-    that brings the fastest pole to ``1 / tau_m`` (bisection on the factor, a Riccati solve
-    each; [``hover_bandwidth``][ambient.quadrotor.hover_bandwidth]). Otherwise, and for ``None``,
+    that brings the fastest pole to ``1 / tau_m`` (SciPy's ``brentq`` on the factor, a
+    Riccati solve each; [``hover_bandwidth``][ambient.quadrotor.hover_bandwidth]). Otherwise, and for ``None``,
     the weights are unchanged.
 
     **Returns:** ``Q = diag(1/excursion^2)`` in the state layout's order, and
@@ -149,16 +150,14 @@ def _bandwidth_factor(lin: LinearSystem, Q, R, cap: float) -> float:
     # (as rho -> inf they tend to the open loop's, at 0 and -2 k_e, so some rho always works).
     if _fastest_pole(lin, Q, R) <= cap:
         return 1.0
-    lo, hi = 0.0, 1.0  # log2 rho
-    while _fastest_pole(lin, Q, R * 2.0**hi) > cap:
+
+    def excess(log2_rho):
+        return _fastest_pole(lin, Q, R * 2.0**log2_rho) - cap
+
+    lo, hi = 0.0, 1.0  # a bracket in log2 rho, then SciPy's root
+    while excess(hi) > 0:
         lo, hi = hi, 2.0 * hi
-    for _ in range(40):
-        mid = 0.5 * (lo + hi)
-        if _fastest_pole(lin, Q, R * 2.0**mid) > cap:
-            lo = mid
-        else:
-            hi = mid
-    return float(2.0**hi)
+    return float(2.0 ** scipy.optimize.brentq(excess, lo, hi, xtol=1e-12, rtol=1e-15))
 
 
 def hover_linearization(
