@@ -246,11 +246,15 @@ def outcome(
         done = np.asarray(rerun.status)[:k] != "max_steps"  # a re-run that finished
         unverified[rerun_rows[~done]] = True
         rows = rerun_rows[done]
-        artefact[rows] = np.asarray(rerun.converged)[:k][done]
-        recovered[rows] = np.asarray(rerun.converged)[:k][done]
-        status[rows] = np.asarray(rerun.status)[:k][done]
-        t_rec[rows] = np.asarray(rerun.t_converged)[:k][done]
-        err[rows] = np.asarray(rerun.final_metrics[offset])[:k][done]
+
+        def finished(values):  # the re-run's values of the rows it finished
+            return np.asarray(values)[:k][done]
+
+        artefact[rows] = finished(rerun.converged)
+        recovered[rows] = finished(rerun.converged)
+        status[rows] = finished(rerun.status)
+        t_rec[rows] = finished(rerun.t_converged)
+        err[rows] = finished(rerun.final_metrics[offset])
     return Outcome(recovered, status.astype(str), t_rec, err, artefact, unverified)
 
 
