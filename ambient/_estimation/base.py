@@ -109,18 +109,28 @@ def _record(estimator: AbstractAttitudeEstimator, s: EstimatorState):
     return s.R, s.b, estimator.attitude_covariance(s), so3.orthogonality_error(s.R)
 
 
-@eqx.filter_jit
-def _run(estimator: AbstractAttitudeEstimator, data: SensorData, R0_hat, P0) -> Estimates:
+def scan_run(estimator: AbstractAttitudeEstimator, data: SensorData, R0_hat, P0, record,
+             truth=None):  # fmt: skip
+    """Filter one run (unchecked) and keep ``record(s_k, truth_k)`` at every ``t_k``,
+    ``k = 0..N``, stacked: the one loop of every run. ``truth`` is a pytree of arrays with
+    leading axis ``N + 1`` handed to ``record`` sample by sample (``None``: nothing)."""
     s0 = estimator.init(R0_hat, P0)
 
     def body(s, inputs):
-        gyro_prev, y = inputs
+        gyro_prev, y, truth_k = inputs
         s = estimator.step(s, gyro_prev, y)
-        return s, _record(estimator, s)
+        return s, record(s, truth_k)
 
-    _, hist = jax.lax.scan(body, s0, (data.gyro[:-1], data.directions[1:]))
-    first = _record(estimator, s0)
-    R, b, P, drift = (jnp.concatenate([f[None], h]) for f, h in zip(first, hist, strict=True))
+    head = jax.tree_util.tree_map(lambda a: a[0], truth)
+    rest = jax.tree_util.tree_map(lambda a: a[1:], truth)
+    _, hist = jax.lax.scan(body, s0, (data.gyro[:-1], data.directions[1:], rest))
+    first = record(s0, head)
+    return jax.tree_util.tree_map(lambda f, h: jnp.concatenate([f[None], h]), first, hist)
+
+
+@eqx.filter_jit
+def _run(estimator: AbstractAttitudeEstimator, data: SensorData, R0_hat, P0) -> Estimates:
+    R, b, P, drift = scan_run(estimator, data, R0_hat, P0, lambda s, _: _record(estimator, s))
     return Estimates(R, b, P, drift)
 
 

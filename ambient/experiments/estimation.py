@@ -24,7 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 from scipy.stats import chi2
 
-from .._estimation.base import AbstractAttitudeEstimator
+from .._estimation.base import AbstractAttitudeEstimator, scan_run
 from .._estimation.ekf import AmbientEKF
 from .._estimation.mahony import Mahony
 from .._estimation.mekf import MEKF
@@ -90,20 +90,14 @@ def _scan_errors(estimator: AbstractAttitudeEstimator, sc: Scenario) -> dict[str
     on the same values as ``run_errors`` (tests/test_estimation_study.py compares them)."""
     check_sensor_data(sc.data, estimator.sensors)
 
-    def errors(s, R, bias):
+    def errors(s, truth):
+        R, bias = truth
         th, nees, sigma = _errors_at(s.R, estimator.attitude_covariance(s), R)
         drift = so3.orthogonality_error(s.R)
         return jnp.stack([jnp.linalg.norm(th), nees, sigma, jnp.linalg.norm(s.b - bias), drift])
 
-    def body(s, inputs):
-        gyro_prev, y, R, bias = inputs
-        s = estimator.step(s, gyro_prev, y)
-        return s, errors(s, R, bias)
-
-    s0 = estimator.init(jnp.asarray(sc.R0_hat, dtype=jnp.float64), sc.P0)
-    inputs = (sc.data.gyro[:-1], sc.data.directions[1:], sc.R[1:], sc.bias[1:])
-    _, hist = jax.lax.scan(body, s0, inputs)
-    e = jnp.concatenate([errors(s0, sc.R[0], sc.bias[0])[None], hist]).T
+    R0_hat = jnp.asarray(sc.R0_hat, dtype=jnp.float64)
+    e = scan_run(estimator, sc.data, R0_hat, sc.P0, errors, (sc.R, sc.bias)).T
     return dict(zip(("err", "nees", "sigma", "bias_err", "drift"), e, strict=True))
 
 
