@@ -242,13 +242,12 @@ def outcome(
     artefact = np.zeros(len(rk4), dtype=bool)
     unverified = np.zeros(len(rk4), dtype=bool)
     if rerun is not None:
-        k = len(rerun_rows)
-        done = np.asarray(rerun.status)[:k] != "max_steps"  # a re-run that finished
+        done = np.asarray(rerun.status) != "max_steps"  # a re-run that finished
         unverified[rerun_rows[~done]] = True
         rows = rerun_rows[done]
 
         def finished(values):  # the re-run's values of the rows it finished
-            return np.asarray(values)[:k][done]
+            return np.asarray(values)[done]
 
         artefact[rows] = finished(rerun.converged)
         recovered[rows] = finished(rerun.converged)
