@@ -47,11 +47,13 @@ the most to compile (its design and its chunk: about 40% of the compilation of `
 from __future__ import annotations
 
 import dataclasses
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+from tqdm.auto import tqdm
 
 from .._batch.report import binomial_interval
 from .._batch.result import BatchResult
@@ -396,37 +398,62 @@ def monte_carlo_comparison(
     ``seed + 1`` for the mismatched plants); ``scenarios`` and ``controllers``, subsets of
     ``SCENARIOS`` and ``CONTROLLERS`` (default ``DEFAULT_CONTROLLERS``); ``t1``, ``dt`` and ``save_points``: RK4 on
     ``[0, t1]`` with step ``dt``, saved at ``save_points`` equally spaced times; ``verify``:
-    re-run RK4's failures on adaptive Tsit5 (module docstring).
+    re-run RK4's failures on adaptive Tsit5 (module docstring); ``progress``: a bar over the
+    batches (``None``: only after 3 seconds). The controllers run in threads of their own
+    (their compilations overlap); the results are those of running them one after another.
 
     **Returns:** a [``MonteCarloComparison``][ambient.experiments.MonteCarloComparison].
     """
     n = positive_int("n", n)
     x0s = sample_initial_states(seed, n, rate_radius=rate_radius)
     ts = np.linspace(0.0, float(t1), int(save_points))
-    ctrls = hover_controllers(Quadrotor(), controllers)
+    plants = {scenario: _plants(scenario, n, seed) for scenario in scenarios}
+    for name in controllers:  # before anything compiles
+        if name not in CONTROLLERS:
+            raise UnknownKeyError(f"Unknown controller {name!r}; choose from {list(CONTROLLERS)}.")
     chunk = max(1, -(-n // 2))
     common: dict[str, Any] = {
         "threshold": THRESHOLD,
         "converge_on": list(RECOVERED_ON),
         "chunk_size": chunk,
-        "progress": progress,
+        "progress": False,
     }
-    results, outcomes, rows = {}, {}, []
-    for scenario in scenarios:
-        plants = _plants(scenario, n, seed)
-        for name in controllers:
-            res = simulate_batch(plants, ctrls[name], x0s, ts, solver=RK4(), dt=dt, **common)
+    max_steps = VERIFY_STEPS * int(np.ceil(float(t1) / dt))
+    bar = tqdm(total=len(scenarios) * len(controllers), unit="batch", desc="monte-carlo",
+               disable=progress is False, delay=0.0 if progress else 3.0)  # fmt: skip
+
+    def one_controller(name: str) -> dict[str, tuple[BatchResult, Outcome]]:
+        ctrl = hover_controllers(Quadrotor(), (name,))[name]
+        out = {}
+        for scenario in scenarios:
+            res = simulate_batch(plants[scenario], ctrl, x0s, ts, solver=RK4(), dt=dt, **common)
             rows_failed = np.flatnonzero(~np.asarray(res.converged))
             rerun = None
             if verify and rows_failed.size:
                 # Padded to whole chunks of the first batch's size, so the adaptive program
                 # compiles once per controller whatever the number of failures.
                 rerun = simulate_batch(
-                    [plants[i] for i in rows_failed], ctrls[name], x0s[rows_failed], ts,
-                    rtol=VERIFY_RTOL, atol=VERIFY_ATOL,
-                    max_steps=VERIFY_STEPS * int(np.ceil(float(t1) / dt)), **common,
+                    [plants[scenario][i] for i in rows_failed], ctrl, x0s[rows_failed], ts,
+                    rtol=VERIFY_RTOL, atol=VERIFY_ATOL, max_steps=max_steps, **common,
                 )  # fmt: skip
-            out = outcome(res, rerun, rows_failed)
+            out[scenario] = (res, outcome(res, rerun, rows_failed))
+            bar.update(1)
+        return out
+
+    # One thread per controller: JAX releases the GIL while it compiles and runs, and
+    # compilation is most of a small comparison (each controller compiles an RK4 program and
+    # an adaptive one), so the controllers' compilations overlap on the cores. Each thread
+    # computes what it would alone; the rows keep the scenario-major order.
+    try:
+        with ThreadPoolExecutor(max_workers=len(controllers)) as pool:
+            by_controller = dict(zip(controllers, pool.map(one_controller, controllers),
+                                     strict=True))  # fmt: skip
+    finally:
+        bar.close()
+    results, outcomes, rows = {}, {}, []
+    for scenario in scenarios:
+        for name in controllers:
+            res, out = by_controller[name][scenario]
             results[(scenario, name)] = res
             outcomes[(scenario, name)] = out
             rows.append(summarize(scenario, name, res, out))
