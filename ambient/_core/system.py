@@ -218,7 +218,7 @@ class AbstractSystem(eqx.Module):
 
     def constraint_rank(self, x, *, rtol: float = 1e-9) -> int:
         """Numerical rank of ``J_f(x)`` (concrete ``x``)."""
-        J = np.asarray(self.constraint_jacobian(x))
+        J = np.asarray(_constraint_jacobian(self, x))
         if J.size == 0:
             return 0
         s = np.linalg.svd(J, compute_uv=False)
@@ -291,3 +291,10 @@ class AbstractSystem(eqx.Module):
 
     def _u(self, u):
         return check_shape("u", u, (self.input_dim,))
+
+
+# Compiled, not op by op: the check that x0 is a regular point of M comes before every
+# linearization (0.8 s of a quadrotor hover design op by op).
+@eqx.filter_jit
+def _constraint_jacobian(system: AbstractSystem, x) -> jax.Array:
+    return system.constraint_jacobian(x)

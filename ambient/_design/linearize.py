@@ -79,16 +79,24 @@ def linearize(
         system.check_regular(x0, where="x0")
     u0 = jnp.zeros(m) if u0 is None else check_shape("u0", u0, (m,))
     check_finite("u0", u0)
+    X, A, B, J = _at_point(system, x0, u0)
     if not allow_non_equilibrium:
-        rate = float(jnp.linalg.norm(system.vector_field(x0, u0)))
+        rate = float(jnp.linalg.norm(X))
         if not rate <= equilibrium_tol:
             raise NotEquilibriumError(
                 f"(x0, u0) is not an equilibrium: ||X~(x0, u0)|| = {rate:.3g} > "
                 f"{equilibrium_tol:.3g}. Pass allow_non_equilibrium=True to linearize there "
                 f"anyway, or linearize along a trajectory."
             )
-    A, B = eqx.filter_jit(jacobians)(system, x0, u0)
-    return _frozen(system, A, B, x0, u0, system.constraint_jacobian(x0))
+    return _frozen(system, A, B, x0, u0, J)
+
+
+# One compilation for the point's rate, Jacobians and J_f: evaluated op by op, the rate
+# alone (the equilibrium check) took 2.5 s of the quadrotor's 6.9 s hover design.
+@eqx.filter_jit
+def _at_point(system: AbstractSystem, x0, u0):
+    A, B = jacobians(system, x0, u0)
+    return system.vector_field(x0, u0), A, B, system.constraint_jacobian(x0)
 
 
 class TrajectoryLinearization(eqx.Module):
