@@ -29,7 +29,6 @@ import numpy as np
 from .._core.layout import Component, StateLayout, safe_norm
 from .._core.system import AbstractSystem
 from .._errors import ArgumentError
-from .._linalg import solve as small_solve
 from .._validate import (
     check_shape,
     check_symmetric_positive_definite,
@@ -102,7 +101,10 @@ class Quadrotor(AbstractSystem):
     where ``(f, M)`` is the input ``u`` (shape ``(4,)``), or, with rotor limits, the thrust and
     torque the four rotors can deliver: ``A clip(A^-1 u, f_min, f_max)``
     ([``applied_input``][ambient.quadrotor.Quadrotor.applied_input],
-    [``allocation_matrix``][ambient.quadrotor.allocation_matrix]).
+    [``allocation_matrix``][ambient.quadrotor.allocation_matrix]). ``J^-1`` and ``A^-1``
+    (the fields ``inertia_inverse`` and ``allocation_inverse``) are computed once, by NumPy,
+    when the model is built: construct a new ``Quadrotor`` to change a parameter, rather than
+    replacing a field with ``eqx.tree_at``.
 
     **Arguments** (defaults are Lee 2010's):
 
@@ -152,6 +154,11 @@ class Quadrotor(AbstractSystem):
     f_max: jax.Array
     position_bound: jax.Array
     yaw_first: jax.Array
+    # Derived once here, from the parameters above: an unrolled solve in every stage of every
+    # step was most of a quadrotor loop's compilation (the hover LQR's RK4 chunk: 6.6 s
+    # against 2.4 s). Build a new Quadrotor to change a parameter, never eqx.tree_at.
+    allocation_inverse: jax.Array
+    inertia_inverse: jax.Array
     state_dim: int = eqx.field(static=True)
     input_dim: int = eqx.field(static=True)
 
@@ -190,6 +197,8 @@ class Quadrotor(AbstractSystem):
         if saturation not in ("clip", "yaw_first"):
             raise ArgumentError(f"saturation must be 'clip' or 'yaw_first', got {saturation!r}.")
         self.yaw_first = jnp.asarray(saturation == "yaw_first")
+        self.allocation_inverse = jnp.asarray(np.linalg.inv(np.asarray(self.allocation())))
+        self.inertia_inverse = jnp.asarray(np.linalg.inv(inertia))
         self.state_dim, self.input_dim = 18, 4
 
     # -- the manifold: the rigid body's SO(3) part ---------------------------------------
@@ -259,8 +268,9 @@ class Quadrotor(AbstractSystem):
         )
 
     def rotor_thrusts(self, u) -> jax.Array:
-        """The rotor thrusts ``A^-1 (f, M)`` that produce the input ``u``, shape ``(4,)``."""
-        return small_solve(self.allocation(), check_shape("u", u, (4,)))
+        """The rotor thrusts ``A^-1 (f, M)`` that produce the input ``u``, shape ``(4,)``
+        (``A^-1``: ``allocation_inverse``, computed when the model is built)."""
+        return self.allocation_inverse @ check_shape("u", u, (4,))
 
     def applied_rotor_thrusts(self, u) -> jax.Array:
         """The rotor thrusts delivered for input ``u``:
@@ -312,7 +322,7 @@ class Quadrotor(AbstractSystem):
         J = self.inertia
         e3 = jnp.asarray(E3)
         dv = self.gravity * e3 - (f / self.mass) * (R @ e3)
-        dOmega = small_solve(J, M - jnp.cross(Omega, J @ Omega))  # no LAPACK (_linalg.py)
+        dOmega = self.inertia_inverse @ (M - jnp.cross(Omega, J @ Omega))
         return jnp.concatenate([v, dv, (R @ so3.hat(Omega)).reshape(9), dOmega])
 
 
