@@ -7,6 +7,7 @@ import csv
 import json
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -148,3 +149,38 @@ def test_quaternion_jacobian_is_the_body_frame_derivative():
     J = quaternion_jacobian(q)
     np.testing.assert_allclose(J, fd, atol=1e-9)
     np.testing.assert_allclose(J.T @ J, np.eye(3) / 4, atol=1e-14)
+
+
+def test_ahrs_mahony_bias_is_read_from_its_own_steps():
+    pytest.importorskip("ahrs")
+    from ambient.interop.ahrs import ahrs_mahony
+
+    sensors = est.benchmark_sensors()
+    # Noiseless sensors with a constant bias of 1 deg/s per axis: the bias is then observable
+    # to the end (with the benchmark's noise its estimate wanders by tenths of a deg/s).
+    biased = est.SensorModel(
+        sensors.references, jnp.zeros(2), 0.0, sensors.dt, "constant", float(np.deg2rad(1.0))
+    )
+    sc = est.scenario(jax.random.PRNGKey(5), biased, duration=100.0)
+    sc = jax.tree_util.tree_map(np.asarray, sc)
+    R_batch = ahrs_mahony(sc.data, sensors, sc.R0_hat)
+    R_steps, b = ahrs_mahony(sc.data, sensors, sc.R0_hat, bias=True)
+    np.testing.assert_array_equal(R_steps, R_batch)  # its batch constructor's loop, bit for bit
+    assert b.shape == (len(sc.ts), 3) and np.all(b[0] == 0)
+    # Its b is the gyro's bias in omega_m = Omega + b + n (body frame): a sign or frame slip
+    # would leave the error at or above the bias itself instead of a tenth of it.
+    err = np.linalg.norm(b[-1] - sc.bias[-1])
+    assert err < 0.1 * np.linalg.norm(sc.bias[-1]), np.rad2deg([err, np.linalg.norm(sc.bias[-1])])
+
+
+def test_ahrs_runs_in_worker_processes_are_those_of_one_process():
+    # The process boundary is the subject: runs shipped to spawned workers come back whole.
+    pytest.importorskip("ahrs")
+    import functools
+
+    make = functools.partial(est.bias_scenario, duration=12.0)
+    one = study.ahrs_runs("ahrs_mahony", make, 3, seed=4, workers=1)
+    two = study.ahrs_runs("ahrs_mahony", make, 3, seed=4, workers=2)
+    for key in ("rmse", "rmse10", "final", "t_conv", "bias_final", "rms_err"):
+        np.testing.assert_array_equal(one[key], two[key], err_msg=key)
+    assert one["mean_nees"] is None and np.all(np.isfinite(one["bias_final"]))

@@ -8,6 +8,7 @@ The experiments themselves are [``ambient.experiments``][]: the ``*_setup`` func
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 from typing import Any
 
@@ -65,7 +66,10 @@ def reproduce(which: str, out: str | Path, *, n: int | None = None, seed: int = 
     if which == "quadrotor-montecarlo":
         return reproduce_quadrotor_monte_carlo(out, n=500 if n is None else n, seed=seed)
     if which == "estimation":
-        return reproduce_estimation(out, n=1000 if n is None else n, seed=seed)
+        workers = os.cpu_count() or 1  # the ahrs filters' Python loops, one process per core
+        return reproduce_estimation(
+            out, n=1000 if n is None else n, seed=seed, ahrs_workers=workers
+        )
     if which == "rotorpy":
         return reproduce_rotorpy(out)
     if which == "output-feedback":

@@ -13,8 +13,10 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import multiprocessing
 import time
 from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -223,47 +225,87 @@ def _ahrs_available() -> bool:
     return importlib.util.find_spec("ahrs") is not None
 
 
-def ahrs_runs(which: str, make_scenario, n: int, *, seed: int = 0) -> dict[str, np.ndarray]:
-    """``n`` runs of an ``ahrs`` filter (``"ahrs_mahony"`` or ``"ahrs_ekf"``) on
-    ``make_scenario`` with the study's keys: per-run ``rmse``, ``rmse10``, ``final``, ``t_conv``,
-    the per-time ``rms_err``, ``us_per_step`` (its Python loop) and, for ``ahrs_ekf``, the
-    per-time ``mean_nees`` and ``rms_sigma`` from its covariance mapped to the body-frame angle
-    (``None`` for ``ahrs_mahony``)."""
+def _ahrs_one(which: str, sc) -> dict[str, Any]:
+    """One run of an ``ahrs`` filter on the NumPy scenario ``sc``: its per-step ``err`` (rad),
+    ``nees`` and ``sigma`` (``ahrs_ekf``) or ``bias_err`` (``ahrs_mahony``, rad/s), and the
+    ``seconds`` its filter loop took. A module-level function, so worker processes run it."""
     from scipy.spatial.transform import Rotation
 
     from ..interop.ahrs import ahrs_ekf, ahrs_mahony
 
-    keys = jax.random.split(jax.random.PRNGKey(seed), n)
     sensors = benchmark_sensors()
-    err_all, nees_all, sigma_all, elapsed, steps = [], [], [], 0.0, 0
-    for k in keys:
-        sc = jax.tree_util.tree_map(np.asarray, make_scenario(k))
-        t0 = time.perf_counter()
-        if which == "ahrs_mahony":
-            R_hat = ahrs_mahony(sc.data, sensors, sc.R0_hat)
-        else:
-            R_hat, P = ahrs_ekf(sc.data, sensors, sc.R0_hat, sc.P0, covariance=True)
-        elapsed += time.perf_counter() - t0
-        steps += sc.data.num_steps
-        th = Rotation.from_matrix(np.einsum("kji,kjl->kil", R_hat, sc.R)).as_rotvec()
-        err_all.append(np.linalg.norm(th, axis=1))
-        if which == "ahrs_ekf":
-            nees_all.append(np.einsum("ki,ki->k", th, np.linalg.solve(P, th[..., None])[..., 0]))
-            sigma_all.append(np.sqrt(np.trace(P, axis1=1, axis2=2)))
-    err = np.array(err_all)
-    dt = float(sc.ts[1] - sc.ts[0])
+    out: dict[str, Any] = {}
+    t0 = time.perf_counter()
+    if which == "ahrs_mahony":
+        R_hat, b_hat = ahrs_mahony(sc.data, sensors, sc.R0_hat, bias=True)
+    else:
+        R_hat, P = ahrs_ekf(sc.data, sensors, sc.R0_hat, sc.P0, covariance=True)
+    out["seconds"] = time.perf_counter() - t0
+    out["dt"] = float(sc.ts[1] - sc.ts[0])
+    th = Rotation.from_matrix(np.einsum("kji,kjl->kil", R_hat, sc.R)).as_rotvec()
+    out["err"] = np.linalg.norm(th, axis=1)
+    if which == "ahrs_mahony":
+        out["bias_err"] = np.linalg.norm(b_hat - sc.bias, axis=1)
+    else:
+        out["nees"] = np.einsum("ki,ki->k", th, np.linalg.solve(P, th[..., None])[..., 0])
+        out["sigma"] = np.sqrt(np.trace(P, axis1=1, axis2=2))
+    return out
+
+
+def _numpy_runs(make_scenario, keys, chunk: int = 50):
+    # The runs' scenarios as NumPy, drawn by the batches' own compiled draw (so an ahrs
+    # filter sees the data the JAX estimators see), a chunk of keys at a time.
+    draw = _drawer(make_scenario)
+    for i in range(0, len(keys), chunk):
+        scs = jax.tree_util.tree_map(np.asarray, draw(keys[i : i + chunk]))
+        for k in range(len(scs.ts)):
+            yield jax.tree_util.tree_map(lambda a, k=k: a[k], scs)
+
+
+def ahrs_runs(
+    which: str, make_scenario, n: int, *, seed: int = 0, workers: int = 1
+) -> dict[str, Any]:
+    """``n`` runs of an ``ahrs`` filter (``"ahrs_mahony"`` or ``"ahrs_ekf"``) on
+    ``make_scenario`` with the study's keys: per-run ``rmse``, ``rmse10``, ``final``, ``t_conv``
+    and ``bias_final`` (``ahrs_mahony``'s bias error over the last 10 s, rad/s; NaN for
+    ``ahrs_ekf``, which has no bias state), the per-time ``rms_err``, ``us_per_step`` (its
+    Python loop, per update) and, for ``ahrs_ekf``, the per-time ``mean_nees`` and
+    ``rms_sigma`` from its covariance mapped to the body-frame angle (``None`` for
+    ``ahrs_mahony``).
+
+    The filters are Python loops, one sample at a time: ``workers > 1`` runs them in that many
+    worker processes (started by ``spawn``, so a calling script needs the usual
+    ``if __name__ == "__main__":`` guard), each run whole; ``1`` runs them in this process.
+    """
+    n = positive_int("n", n)
+    workers = positive_int("workers", workers)
+    keys = jax.random.split(jax.random.PRNGKey(seed), n)
+    run = functools.partial(_ahrs_one, which)
+    if workers == 1 or n == 1:
+        outs = [run(sc) for sc in _numpy_runs(make_scenario, keys)]
+    else:
+        # spawn, not fork: this process runs JAX's threads.
+        ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(min(workers, n), mp_context=ctx) as pool:
+            outs = list(pool.map(run, _numpy_runs(make_scenario, keys)))
+    err = np.array([o["err"] for o in outs])
+    dt = outs[0]["dt"]
     k10 = int(round(TRANSIENT / dt))
     above = err > CONVERGED_DEG * DEG
     last = np.max(np.where(above, np.arange(err.shape[1])[None], -1), axis=1)
+    ekf = which == "ahrs_ekf"
     return {
         "rmse": np.sqrt(np.mean(err**2, axis=1)),
         "rmse10": np.sqrt(np.mean(err[:, k10:] ** 2, axis=1)),
         "final": np.mean(err[:, -k10:], axis=1),
         "t_conv": np.where(above[:, -1], np.inf, (last + 1) * dt),
+        "bias_final": (
+            np.full(n, np.nan) if ekf else np.array([np.mean(o["bias_err"][-k10:]) for o in outs])
+        ),
         "rms_err": np.sqrt(np.mean(err**2, axis=0)),
-        "us_per_step": 1e6 * elapsed / steps,
-        "mean_nees": np.mean(nees_all, axis=0) if nees_all else None,
-        "rms_sigma": np.sqrt(np.mean(np.square(sigma_all), axis=0)) if sigma_all else None,
+        "us_per_step": 1e6 * sum(o["seconds"] for o in outs) / (n * (err.shape[1] - 1)),
+        "mean_nees": np.mean([o["nees"] for o in outs], axis=0) if ekf else None,
+        "rms_sigma": np.sqrt(np.mean([o["sigma"] ** 2 for o in outs], axis=0)) if ekf else None,
     }
 
 
@@ -344,9 +386,18 @@ def _estimator_entry(name, est, est_b, fns, sizes, seed: int, chunk: int, single
     return row, entry, curve
 
 
-def _ahrs_entry(name, fns, n_ahrs: int, seed: int, ts):
-    b = ahrs_runs(name, fns["bench"], n_ahrs, seed=seed)
-    c = ahrs_runs(name, fns["large"][179.0, True], n_ahrs, seed=seed + 2)
+def _ahrs_single_us(name: str, make_scenario, seed: int) -> float:
+    """Microseconds per update of one ``ahrs`` run in this process (the seed's first run)."""
+    sc = next(_numpy_runs(make_scenario, jax.random.split(jax.random.PRNGKey(seed), 1)))
+    return 1e6 * _ahrs_one(name, sc)["seconds"] / (len(sc.ts) - 1)
+
+
+def _ahrs_entry(name, fns, n_ahrs: int, seed: int, ts, workers: int = 1):
+    """An ``ahrs`` filter's CSV row, summary entry and curves: the benchmark, the bias scenario
+    and 179 degrees with noise, ``n_ahrs`` runs each, on the keys the JAX estimators use."""
+    b = ahrs_runs(name, fns["bench"], n_ahrs, seed=seed, workers=workers)
+    c = ahrs_runs(name, fns["large"][179.0, True], n_ahrs, seed=seed + 2, workers=workers)
+    bias = ahrs_runs(name, fns["bias"], n_ahrs, seed=seed + 1, workers=workers)
     k10 = int(round(TRANSIENT / float(ts[1] - ts[0])))
     nees = None if b["mean_nees"] is None else b["mean_nees"][k10:]
     band = nees_band(n_ahrs)
@@ -356,9 +407,21 @@ def _ahrs_entry(name, fns, n_ahrs: int, seed: int, ts):
         "rmse_after_10s_deg": _rms_deg(b["rmse10"]),
         "nees_mean": None if nees is None else float(np.mean(nees)),
         "converged_from_179_deg": float(np.mean(c["final"] < CONVERGED_DEG * DEG)),
-        "us_per_update": b["us_per_step"],
+        "us_per_update": _ahrs_single_us(name, fns["bench"], seed),
     }
-    entry: dict[str, Any] = {"n": n_ahrs, "t_conv_179_median_s": _quantile(c["t_conv"], 50)}
+    has_bias = bool(np.all(np.isfinite(bias["bias_final"])))
+    entry: dict[str, Any] = {
+        "n": n_ahrs,
+        # its loop's time per update over the benchmark runs, in the worker processes
+        "us_per_update_in_runs": b["us_per_step"],
+        "t_conv_179_median_s": _quantile(c["t_conv"], 50),
+        "t_conv_179_p90_s": _quantile(c["t_conv"], 90),
+        "bias_scenario_rmse_after_10s_deg": _rms_deg(bias["rmse10"]),
+        # None for a filter without a bias state (ahrs's EKF)
+        "bias_error_last_10s_deg_s": (
+            float(np.rad2deg(np.mean(bias["bias_final"]))) if has_bias else None
+        ),
+    }
     if nees is not None:
         entry["nees_band_95"] = band
         entry["nees_fraction_of_times_in_band_after_10s"] = float(
@@ -373,17 +436,24 @@ def estimation_study(
     seed: int = 0,
     n_large: int | None = None,
     n_bias: int | None = None,
-    n_ahrs: int = 20,
+    n_ahrs: int | None = None,
     duration: float = 100.0,
     chunk: int = 100,
     include_ahrs: bool | None = None,
+    ahrs_workers: int = 1,
 ) -> EstimationStudy:
     """Run the study: ``n`` benchmark runs and ``n_bias`` (default ``n``) bias runs per
     estimator, ``n_large`` (default ``n``) runs from each large initial error (30, 90, 179
-    degrees, Haar) with and without noise, and ``n_ahrs`` runs of the ``ahrs`` filters when the
-    package is installed (``include_ahrs=None``: when importable).
+    degrees, Haar) with and without noise, and, when the package is installed
+    (``include_ahrs=None``: when importable), ``n_ahrs`` (default ``n``) runs of each ``ahrs``
+    filter on the benchmark, the bias scenario and 179 degrees with noise. The ``ahrs`` filters
+    are Python loops (about 1.2 and 1.6 s per 100-s run), and at ``n = 1000`` they take most of
+    the study's time; ``ahrs_workers`` processes share them
+    (``ambient reproduce estimation`` uses one per core; a calling script needs the usual
+    ``if __name__ == "__main__":`` guard for more than one).
     """
     sizes = (n, n if n_bias is None else n_bias, n if n_large is None else n_large)
+    n_ahrs = n if n_ahrs is None else positive_int("n_ahrs", n_ahrs)
     include_ahrs = _ahrs_available() if include_ahrs is None else include_ahrs
     plain, biased = estimators(), estimators(estimate_bias=True)
     band = nees_band(n)
@@ -410,7 +480,9 @@ def estimation_study(
         rows.append(row)
     if include_ahrs:
         for name in AHRS_ESTIMATORS:
-            row, summary[name], curves[name] = _ahrs_entry(name, fns, n_ahrs, seed, single.ts)
+            row, summary[name], curves[name] = _ahrs_entry(
+                name, fns, n_ahrs, seed, single.ts, ahrs_workers
+            )
             rows.append(row)
         notes = [f"ahrs_mahony and ahrs_ekf: {n_ahrs} runs each (Python loops), as shipped."]
     else:

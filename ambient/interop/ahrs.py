@@ -62,10 +62,12 @@ def _quat(R) -> np.ndarray:
     return np.array([w, x, y, z])
 
 
-def _mat(q) -> np.ndarray:
+def _mats(Q) -> np.ndarray:
+    """Rotation matrices of scalar-first quaternions ``Q``, shape ``(K, 4)`` -> ``(K, 3, 3)``."""
     from scipy.spatial.transform import Rotation
 
-    return Rotation.from_quat([q[1], q[2], q[3], q[0]]).as_matrix()
+    Q = np.asarray(Q)
+    return Rotation.from_quat(Q[:, [1, 2, 3, 0]]).as_matrix()
 
 
 def _previous(gyro) -> np.ndarray:
@@ -86,26 +88,39 @@ def _inputs(data: SensorData, sensors: SensorModel, R0_hat, P0=None):
 
 
 def ahrs_mahony(
-    data: SensorData, sensors: SensorModel, R0_hat, *, k_P: float = 1.0, k_I: float = 0.3
-) -> np.ndarray:
+    data: SensorData,
+    sensors: SensorModel,
+    R0_hat,
+    *,
+    k_P: float = 1.0,
+    k_I: float = 0.3,
+    bias: bool = False,
+):
     """``ahrs.filters.Mahony`` (MARG) on ``data``: the attitude estimates in ambient's frame,
     shape ``(N+1, 3, 3)`` (module docstring for the conversions).
+
+    With ``bias=True`` the filter is stepped through its own ``updateMARG``, exactly as its
+    batch constructor steps it, and its gyro-bias estimate ``b`` (body frame, rad/s, the
+    ``b`` of ``omega_m = Omega + b + n``; it starts at zero) is read after each step.
+    **Returns** then ``(R_hat, b_hat)``, shapes ``(N+1, 3, 3)`` and ``(N+1, 3)``.
 
     **Raises:** what [``AbstractAttitudeEstimator.run``][ambient.estimation.AbstractAttitudeEstimator.run]
     raises for bad data or ``R0_hat``.
     """
     ahrs = _ahrs()
     gyro, ys, R0, _ = _inputs(data, sensors, R0_hat)
-    f = ahrs.filters.Mahony(
-        gyr=_previous(gyro),
-        acc=-ys[:, 0],
-        mag=ys[:, 1],
-        frequency=1.0 / sensors.dt,
-        k_P=k_P,
-        k_I=k_I,
-        q0=_quat(W_MAHONY @ R0),
-    )
-    return np.einsum("ij,kjl->kil", W_MAHONY.T, np.array([_mat(q) for q in f.Q]))
+    gyr, acc, mag = _previous(gyro), -ys[:, 0], ys[:, 1]
+    q0 = _quat(W_MAHONY @ R0)
+    options = dict(frequency=1.0 / sensors.dt, k_P=k_P, k_I=k_I)
+    if not bias:
+        Q = ahrs.filters.Mahony(gyr=gyr, acc=acc, mag=mag, q0=q0, **options).Q
+        return np.einsum("ij,kjl->kil", W_MAHONY.T, _mats(Q))
+    f = ahrs.filters.Mahony(**options)  # no data: it computes nothing yet
+    Q, bs = [q0 / np.linalg.norm(q0)], [np.array(f.b, dtype=float)]
+    for t in range(1, len(gyr)):  # the batch constructor's loop
+        Q.append(f.updateMARG(Q[-1], gyr[t], acc[t], mag[t]))
+        bs.append(np.array(f.b, dtype=float))
+    return np.einsum("ij,kjl->kil", W_MAHONY.T, _mats(Q)), np.array(bs)
 
 
 def quaternion_jacobian(q) -> np.ndarray:
@@ -147,7 +162,7 @@ def ahrs_ekf(data: SensorData, sensors: SensorModel, R0_hat, P0=None, *, covaria
     gyr, acc, mag = _previous(gyro), ys[:, 0], ys[:, 1]
     if not covariance:
         f = ahrs.filters.EKF(gyr=gyr, acc=acc, mag=mag, q0=q, **options)
-        return np.array([_mat(q) for q in f.Q])
+        return _mats(f.Q)
     # Constructed on the first sample only (it computes nothing more, and knows it is MARG).
     f = ahrs.filters.EKF(gyr=gyr[:1], acc=acc[:1], mag=mag[:1], q0=q, **options)
     Q, Ps = [q / np.linalg.norm(q)], [f.P.copy()]
@@ -156,4 +171,4 @@ def ahrs_ekf(data: SensorData, sensors: SensorModel, R0_hat, P0=None, *, covaria
         Ps.append(f.P.copy())
     Js = np.array([quaternion_jacobian(q) for q in Q])
     P_theta = 16 * np.einsum("kia,kij,kjb->kab", Js, np.array(Ps), Js)
-    return np.array([_mat(q) for q in Q]), P_theta
+    return _mats(Q), P_theta
