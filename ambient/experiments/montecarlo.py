@@ -47,6 +47,7 @@ the most to compile (its design and its chunk: about 40% of the compilation of `
 from __future__ import annotations
 
 import dataclasses
+import functools
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
@@ -418,36 +419,20 @@ def monte_carlo_comparison(
         "chunk_size": chunk,
         "progress": False,
     }
-    max_steps = VERIFY_STEPS * int(np.ceil(float(t1) / dt))
     bar = tqdm(total=len(scenarios) * len(controllers), unit="batch", desc="monte-carlo",
                disable=progress is False, delay=0.0 if progress else 3.0)  # fmt: skip
-
-    def one_controller(name: str) -> dict[str, tuple[BatchResult, Outcome]]:
-        ctrl = hover_controllers(Quadrotor(), (name,))[name]
-        out = {}
-        for scenario in scenarios:
-            res = simulate_batch(plants[scenario], ctrl, x0s, ts, solver=RK4(), dt=dt, **common)
-            rows_failed = np.flatnonzero(~np.asarray(res.converged))
-            rerun = None
-            if verify and rows_failed.size:
-                # Padded to whole chunks of the first batch's size, so the adaptive program
-                # compiles once per controller whatever the number of failures.
-                rerun = simulate_batch(
-                    [plants[scenario][i] for i in rows_failed], ctrl, x0s[rows_failed], ts,
-                    rtol=VERIFY_RTOL, atol=VERIFY_ATOL, max_steps=max_steps, **common,
-                )  # fmt: skip
-            out[scenario] = (res, outcome(res, rerun, rows_failed))
-            bar.update(1)
-        return out
-
+    verify_steps = VERIFY_STEPS * int(np.ceil(float(t1) / dt)) if verify else None
+    run = functools.partial(
+        _controller_batches, plants=plants, x0s=x0s, ts=ts, dt=dt, verify_steps=verify_steps,
+        common=common, done=lambda: bar.update(1),
+    )  # fmt: skip
     # One thread per controller: JAX releases the GIL while it compiles and runs, and
     # compilation is most of a small comparison (each controller compiles an RK4 program and
     # an adaptive one), so the controllers' compilations overlap on the cores. Each thread
     # computes what it would alone; the rows keep the scenario-major order.
     try:
         with ThreadPoolExecutor(max_workers=len(controllers)) as pool:
-            by_controller = dict(zip(controllers, pool.map(one_controller, controllers),
-                                     strict=True))  # fmt: skip
+            by_controller = dict(zip(controllers, pool.map(run, controllers), strict=True))
     finally:
         bar.close()
     results, outcomes, rows = {}, {}, []
@@ -457,7 +442,35 @@ def monte_carlo_comparison(
             results[(scenario, name)] = res
             outcomes[(scenario, name)] = out
             rows.append(summarize(scenario, name, res, out))
-    settings = {
+    settings = _settings(t1, dt, save_points, verify, rate_radius)
+    return MonteCarloComparison(results, outcomes, rows, n, int(seed), settings)
+
+
+def _controller_batches(name, *, plants, x0s, ts, dt, verify_steps, common, done):
+    """One controller designed and run in every scenario (``plants``: scenario -> plants), each
+    RK4 failure re-run on adaptive Tsit5 when ``verify_steps`` (its step budget) is set:
+    scenario -> ``(RK4 result, outcome)``. ``done()`` is called after each scenario."""
+    ctrl = hover_controllers(Quadrotor(), (name,))[name]
+    out = {}
+    for scenario, rows in plants.items():
+        res = simulate_batch(rows, ctrl, x0s, ts, solver=RK4(), dt=dt, **common)
+        rows_failed = np.flatnonzero(~np.asarray(res.converged))
+        rerun = None
+        if verify_steps is not None and rows_failed.size:
+            # Padded to whole chunks of the first batch's size, so the adaptive program
+            # compiles once per controller whatever the number of failures.
+            rerun = simulate_batch(
+                [rows[i] for i in rows_failed], ctrl, x0s[rows_failed], ts,
+                rtol=VERIFY_RTOL, atol=VERIFY_ATOL, max_steps=verify_steps, **common,
+            )  # fmt: skip
+        out[scenario] = (res, outcome(res, rerun, rows_failed))
+        done()
+    return out
+
+
+def _settings(t1, dt, save_points, verify, rate_radius) -> dict:
+    """What the comparison ran with, JSON-ready (its ``settings``)."""
+    return {
         "t1": float(t1),
         "dt": float(dt),
         "save_points": int(save_points),
@@ -473,7 +486,6 @@ def monte_carlo_comparison(
         "saturation": SATURATION,
         "mismatch": MISMATCH,
     }
-    return MonteCarloComparison(results, outcomes, rows, n, int(seed), settings)
 
 
 def _ci(lo: float, hi: float, fmt: str) -> str:
