@@ -241,7 +241,6 @@ def _ahrs_one(which: str, sc) -> dict[str, Any]:
     else:
         R_hat, P = ahrs_ekf(sc.data, sensors, sc.R0_hat, sc.P0, covariance=True)
     out["seconds"] = time.perf_counter() - t0
-    out["dt"] = float(sc.ts[1] - sc.ts[0])
     th = Rotation.from_matrix(np.einsum("kji,kjl->kil", R_hat, sc.R)).as_rotvec()
     out["err"] = np.linalg.norm(th, axis=1)
     if which == "ahrs_mahony":
@@ -288,24 +287,21 @@ def ahrs_runs(
         ctx = multiprocessing.get_context("spawn")
         with ProcessPoolExecutor(min(workers, n), mp_context=ctx) as pool:
             outs = list(pool.map(run, _numpy_runs(make_scenario, keys)))
-    err = np.array([o["err"] for o in outs])
-    dt = outs[0]["dt"]
-    k10 = int(round(TRANSIENT / dt))
-    above = err > CONVERGED_DEG * DEG
-    last = np.max(np.where(above, np.arange(err.shape[1])[None], -1), axis=1)
     ekf = which == "ahrs_ekf"
+
+    def stacked(key):  # (n, N+1); NaN where the filter has no such figure
+        return np.array([o[key] if key in o else np.full_like(o["err"], np.nan) for o in outs])
+
+    series = {k: stacked(k) for k in ("err", "nees", "sigma", "bias_err", "drift")}
+    # The JAX estimators' per-run and per-time figures, by the same definitions.
+    st = jax.tree_util.tree_map(np.asarray, _summarize(series, benchmark_sensors().dt))
+    steps = series["err"].shape[1] - 1
     return {
-        "rmse": np.sqrt(np.mean(err**2, axis=1)),
-        "rmse10": np.sqrt(np.mean(err[:, k10:] ** 2, axis=1)),
-        "final": np.mean(err[:, -k10:], axis=1),
-        "t_conv": np.where(above[:, -1], np.inf, (last + 1) * dt),
-        "bias_final": (
-            np.full(n, np.nan) if ekf else np.array([np.mean(o["bias_err"][-k10:]) for o in outs])
-        ),
-        "rms_err": np.sqrt(np.mean(err**2, axis=0)),
-        "us_per_step": 1e6 * sum(o["seconds"] for o in outs) / (n * (err.shape[1] - 1)),
-        "mean_nees": np.mean([o["nees"] for o in outs], axis=0) if ekf else None,
-        "rms_sigma": np.sqrt(np.mean([o["sigma"] ** 2 for o in outs], axis=0)) if ekf else None,
+        **{k: st[k] for k in ("rmse", "rmse10", "final", "t_conv", "bias_final")},
+        "rms_err": np.sqrt(st["sum_err2"] / n),
+        "us_per_step": 1e6 * sum(o["seconds"] for o in outs) / (n * steps),
+        "mean_nees": st["sum_nees"] / n if ekf else None,
+        "rms_sigma": np.sqrt(st["sum_sigma2"] / n) if ekf else None,
     }
 
 
