@@ -143,3 +143,10 @@ def test_yaw_first_keeps_lees_thrust_and_tilt_torque_where_clipping_gives_them_t
         kept_more += 1
         assert np.linalg.norm(kept[:3] - u[:3]) < np.linalg.norm(clipped[:3] - u[:3]) - 1.0
     assert kept_more >= 8
+
+
+def test_an_unknown_controller_is_refused_before_anything_runs():
+    with pytest.raises(ambient.UnknownKeyError, match=r"'pid'.*choose from \['lee'"):
+        M.monte_carlo_comparison(1, controllers=("lqr", "pid"))
+    with pytest.raises(ambient.UnknownKeyError, match="'pid'"):
+        M.hover_controllers(ambient.quadrotor.Quadrotor(), ("pid",))

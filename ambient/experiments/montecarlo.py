@@ -128,24 +128,28 @@ def sample_mismatched_plants(key, n: int, spread: float = MISMATCH, **kwargs) ->
     return [Quadrotor(LEE_MASS * fi[0], np.diag(moments * fi[1:]), **kwargs) for fi in f]
 
 
-def hover_controllers(model: Quadrotor, names=CONTROLLERS) -> dict:
+def _check_controllers(names) -> tuple[str, ...]:
+    """``names`` as a tuple, each one of ``CONTROLLERS``; an
+    [``UnknownKeyError``][ambient.UnknownKeyError] naming the first that is not."""
+    names = tuple(names)
+    for name in names:
+        if name not in CONTROLLERS:
+            raise UnknownKeyError(f"Unknown controller {name!r}; choose from {list(CONTROLLERS)}.")
+    return names
+
+
+def hover_controllers(model: Quadrotor, names=CONTROLLERS) -> dict[str, AbstractController]:
     """Lee's controller (Lee's gains), ambient LQR at hover, ambient TV-LQR along the
     hover's flat reference (horizon 12 s) and ambient LQI at hover, all designed on ``model``,
     hovering at the origin."""
     ref = hover_reference(model)
-    out: dict[str, AbstractController] = {}
-    for name in names:
-        if name == "lee":
-            out[name] = LeeController(ref, model)
-        elif name == "lqr":
-            out[name] = hover_lqr(model)[0]
-        elif name == "tvlqr":
-            out[name] = tracking_tvlqr(model, ref, (0.0, TVLQR_HORIZON))
-        elif name == "lqi":
-            out[name] = hover_lqi(model)[0]
-        else:
-            raise UnknownKeyError(f"Unknown controller {name!r}; choose from {list(CONTROLLERS)}.")
-    return out
+    build = {
+        "lee": lambda: LeeController(ref, model),
+        "lqr": lambda: hover_lqr(model)[0],
+        "tvlqr": lambda: tracking_tvlqr(model, ref, (0.0, TVLQR_HORIZON)),
+        "lqi": lambda: hover_lqi(model)[0],
+    }
+    return {name: build[name]() for name in _check_controllers(names)}
 
 
 def _plants(scenario: str, n: int, seed: int) -> list[Quadrotor]:
@@ -409,9 +413,7 @@ def monte_carlo_comparison(
     x0s = sample_initial_states(seed, n, rate_radius=rate_radius)
     ts = np.linspace(0.0, float(t1), int(save_points))
     plants = {scenario: _plants(scenario, n, seed) for scenario in scenarios}
-    for name in controllers:  # before anything compiles
-        if name not in CONTROLLERS:
-            raise UnknownKeyError(f"Unknown controller {name!r}; choose from {list(CONTROLLERS)}.")
+    controllers = _check_controllers(controllers)  # before anything compiles
     chunk = max(1, -(-n // 2))
     common: dict[str, Any] = {
         "threshold": THRESHOLD,
