@@ -13,6 +13,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+import scipy.linalg
 
 import ambient
 import ambient.experiments
@@ -210,6 +211,27 @@ def test_lqr_refuses_k_e_zero_and_names_the_normal_modes():
     assert len(listed) == 6 and all(abs(float(v)) < 1e-12 for v in listed)
     assert "dimension 12 of 18" in msg
     assert "normal to the constraint manifold" in msg and "k_e > 0" in msg
+
+
+def test_rotor_thrusts_invert_the_allocation_of_any_layout():
+    # A^-1 is computed once, when the model is built: it must be the inverse of the
+    # allocation the model applies, for an irregular layout and a non-diagonal inertia too.
+    positions = np.array([[0.21, 0.05, 0.0], [-0.04, 0.26, 0.01], [-0.19, -0.02, 0.0],
+                          [0.03, -0.24, -0.01]])  # fmt: skip
+    J = np.array([[0.09, 0.004, -0.002], [0.004, 0.08, 0.001], [-0.002, 0.001, 0.14]])
+    q = Q.Quadrotor(3.0, J, rotor_positions=positions, rotor_directions=[1, -1, 1, -1])
+    A = np.stack(
+        [np.ones(4), -positions[:, 1], positions[:, 0], 8.004e-4 * np.array([1, -1, 1, -1])]
+    )
+    u = np.array([30.0, 0.4, -0.7, 0.02])
+    np.testing.assert_allclose(np.asarray(q.rotor_thrusts(u)), np.linalg.solve(A, u), rtol=1e-12)
+    # dOmega/dt = J^-1 (M - Omega x J Omega), against SciPy's solve
+    x = np.asarray(
+        Q.pack_state(jnp.zeros(3), jnp.zeros(3), jnp.eye(3), jnp.array([0.3, -1.2, 2.0]))
+    )
+    W = x[15:18]
+    want = scipy.linalg.solve(J, u[1:] - np.cross(W, J @ W))
+    np.testing.assert_allclose(np.asarray(q.dynamics(x, u))[15:18], want, rtol=1e-12)
 
 
 def test_allocation_and_rotor_limits():

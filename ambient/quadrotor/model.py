@@ -186,7 +186,7 @@ class Quadrotor(AbstractSystem):
         self.inertia = jnp.asarray(inertia)
         self.gravity = jnp.asarray(g)
         c = positive_number("c_tau_f", c_tau_f)
-        positions, directions, d = _rotor_geometry(arm, rotor_positions, rotor_directions, c)
+        positions, directions, d, A = _rotor_geometry(arm, rotor_positions, rotor_directions, c)
         self.arm = jnp.asarray(d)
         self.c_tau_f = jnp.asarray(c)
         self.rotor_positions = jnp.asarray(positions)
@@ -197,7 +197,7 @@ class Quadrotor(AbstractSystem):
         if saturation not in ("clip", "yaw_first"):
             raise ArgumentError(f"saturation must be 'clip' or 'yaw_first', got {saturation!r}.")
         self.yaw_first = jnp.asarray(saturation == "yaw_first")
-        self.allocation_inverse = jnp.asarray(np.linalg.inv(np.asarray(self.allocation())))
+        self.allocation_inverse = jnp.asarray(np.linalg.inv(A))
         self.inertia_inverse = jnp.asarray(np.linalg.inv(inertia))
         self.state_dim, self.input_dim = 18, 4
 
@@ -327,8 +327,8 @@ class Quadrotor(AbstractSystem):
 
 
 def _rotor_geometry(arm, rotor_positions, rotor_directions, c_tau_f: float = LEE_C_TAU_F):
-    """Checked rotor positions (shape ``(4, 3)``), reaction-torque signs (``(4,)``) and the
-    arm (their mean distance from the ``e3`` axis) for
+    """Checked rotor positions (shape ``(4, 3)``), reaction-torque signs (``(4,)``), the
+    arm (their mean distance from the ``e3`` axis) and the allocation ``A`` (``(4, 4)``) for
     [``Quadrotor``][ambient.quadrotor.Quadrotor]'s ``arm``, ``rotor_positions`` and
     ``rotor_directions``; Lee's layout when both ``arm`` and ``rotor_positions`` are ``None``.
 
@@ -364,7 +364,7 @@ def _rotor_geometry(arm, rotor_positions, rotor_directions, c_tau_f: float = LEE
             "reach the thrust and all three torques; place them around the centre of mass "
             "with alternating directions."
         )
-    return positions, directions, d
+    return positions, directions, d, A
 
 
 def _rotor_limits(f_min, f_max) -> tuple[jax.Array, jax.Array, jax.Array]:
