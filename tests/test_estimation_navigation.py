@@ -73,11 +73,16 @@ def noisy_runs(ekf):
         )
         run = ekf.run(data, x0, jnp.asarray(P0))
         errs = jax.vmap(ekf.error)(run.xs, jnp.asarray(xs))
-        nees = jax.vmap(lambda e, P: e @ jnp.linalg.solve(P, e))(errs, run.P)
-        return errs, nees, run.drift
+        return errs, run.P, run.drift
 
     keys = jax.random.split(jax.random.PRNGKey(0), RUNS)
-    return tuple(np.asarray(a) for a in jax.jit(jax.vmap(one))(keys))
+    errs, P, drift = (np.asarray(a) for a in jax.jit(jax.vmap(one))(keys))
+
+    def nees(sl):  # (RUNS, N+1), in NumPy
+        e = errs[..., sl]
+        return np.einsum("rki,rki->rk", e, np.linalg.solve(P[..., sl, sl], e[..., None])[..., 0])
+
+    return errs, (nees(slice(0, 9)), nees(slice(6, 9))), drift
 
 
 @pytest.mark.slow  # 50 noisy filter runs (13 s), as the attitude filters' consistency tests
@@ -90,12 +95,16 @@ def test_noisy_hover_errors_are_bounded_and_nees_is_consistent(noisy_runs):
     assert np.degrees(late[..., 6:9].max()) < 2.0
     # R_hat stays near SO(3): only RK4's error in the correction flow leaves it
     assert drift.max() < 1e-6
-    # mean NEES over RUNS runs: RUNS * mean ~ chi2(RUNS * 9) if the filter is consistent;
-    # the two-sided 99% interval at each of three times (measured ~8.8 averaged over time)
-    lo, hi = (chi2.ppf(q, RUNS * 9) / RUNS for q in (0.005, 0.995))
-    mean = nees.mean(axis=0)
-    for k in (100, 200, 300):
-        assert lo < mean[k] < hi, (k, mean[k], lo, hi)
+    # mean NEES over RUNS runs: RUNS * mean ~ chi2(RUNS * d) if the filter is consistent;
+    # the two-sided 99% interval at each of three times, for all 9 error coordinates
+    # (measured 9.6, 9.0, 8.0) and for the attitude's 3 alone (3.0, 3.3, 2.6). The attitude
+    # block catches a gyro noise counted as independent in the two periods each sample bounds:
+    # half the random walk's variance, and its NEES grew to 4.3 at 2 s.
+    full, att = nees
+    for d, mean in ((9, full.mean(axis=0)), (3, att.mean(axis=0))):
+        lo, hi = (chi2.ppf(q, RUNS * d) / RUNS for q in (0.005, 0.995))
+        for k in (100, 200, 300):
+            assert lo < mean[k] < hi, (d, k, mean[k], lo, hi)
 
 
 def test_bad_input_is_named(ekf):

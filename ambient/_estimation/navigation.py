@@ -204,8 +204,10 @@ class NavigationEKF(eqx.Module):
     process model's [``vector_field``][ambient.AbstractSystem.vector_field] with the gyro
     linear between the two samples and the specific force ``w1``'s
     ([``propagate``][ambient.estimation.NavigationEKF.propagate]); ``F``, ``G0``, ``G1`` its
-    Jacobians by autodiff; ``P- = F P F^T + G0 Q_imu G0^T + G1 Q_imu G1^T`` (+
-    ``bias_walk_std^2 dt`` on the bias).
+    Jacobians by autodiff; ``P- = F P F^T + G Q_imu G^T`` with ``G = G0 + G1`` (+
+    ``bias_walk_std^2 dt`` on the bias): each gyro sample bounds two periods, and over many
+    periods its noise adds up as a random walk with ``G``'s variance a period, twice what
+    ``G0 Q G0^T + G1 Q G1^T`` (the periods taken as independent) gives.
 
     **Update** with the current position fix and directions, ``h(x) = (p, (R^T a_i)_i)``,
     ``H = dh/dx`` by autodiff; the correction ``K nu`` read in the error coordinates by the
@@ -319,10 +321,11 @@ class NavigationEKF(eqx.Module):
         dt, s = self.sensors.dt, self.sensors
         x_pred = self.propagate(state.x, imu_prev, imu)
         F, G0, G1 = jax.jacfwd(self.propagate, argnums=(0, 1, 2))(state.x, imu_prev, imu)
-        # each sample's noise enters the two periods it bounds; the filter treats the
-        # periods' noise as independent (the usual approximation), the sum of both ends'
+        # Each gyro sample's noise enters the two periods it bounds: a random walk of variance
+        # (G0 + G1) Q (G0 + G1)^T a period (class docstring). G0 has no specific-force part.
         Q = s.imu_noise()
-        P = F @ state.P @ F.T + G0 @ Q @ G0.T + G1 @ Q @ G1.T
+        G = G0 + G1
+        P = F @ state.P @ F.T + G @ Q @ G.T
         if self.estimate_bias:
             P = P.at[15:, 15:].add(s.directions.bias_walk_std**2 * dt * jnp.eye(3))
         H = jax.jacfwd(self.measurement)(x_pred)
