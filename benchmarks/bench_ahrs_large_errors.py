@@ -1,0 +1,65 @@
+"""The ``ahrs`` filters from large initial errors: the columns of the estimation tutorial's
+large-error table, on the same seeds as the JAX estimators (``split(PRNGKey(2), n)``).
+
+    python benchmarks/bench_ahrs_large_errors.py [--n 1000] [--workers 2] [--out FILE]
+        [--only 90_noise haar_clean ...]
+
+Each cell is ``n`` runs of 100 s, one ``ahrs`` filter at a time in ``workers`` processes;
+about 7 min (Mahony) and 14 min (EKF) a column at ``n = 1000`` on two workers. The output
+file is rewritten after every cell and cells already in it are skipped, so an interrupted
+run resumes where it stopped.
+"""
+
+import argparse
+import functools
+import json
+import os
+import time
+
+import numpy as np
+
+from ambient.experiments import estimation as E
+
+COLUMNS = {
+    f"{'haar' if a is None else int(a)}_{'noise' if z else 'clean'}": (a, z)
+    for z in (False, True)
+    for a in E.LARGE_ERRORS
+}
+FILTERS = ("ahrs_mahony", "ahrs_ekf")
+
+
+def cell(which: str, angle, noise: bool, n: int, workers: int) -> dict:
+    make = functools.partial(E.large_error_scenario, angle_deg=angle, noise=noise, duration=100.0)
+    t = time.time()
+    r = E.ahrs_runs(which, make, n, seed=2, workers=workers)
+    return {
+        "n": n,
+        "seed": 2,
+        "converged_fraction": float(np.mean(r["final"] < E.CONVERGED_DEG * E.DEG)),
+        "t_conv_median_s": E._quantile(r["t_conv"], 50),
+        "t_conv_p90_s": E._quantile(r["t_conv"], 90),
+        "seconds": time.time() - t,
+    }
+
+
+def main() -> None:
+    p = argparse.ArgumentParser()
+    p.add_argument("--n", type=int, default=1000)
+    p.add_argument("--workers", type=int, default=os.cpu_count())
+    p.add_argument("--out", default="benchmarks/results/estimation_ahrs_large_n1000.json")
+    p.add_argument("--only", nargs="*", choices=sorted(COLUMNS), default=None)
+    a = p.parse_args()
+    res = json.load(open(a.out)) if os.path.exists(a.out) else {}
+    for label in a.only or COLUMNS:
+        angle, noise = COLUMNS[label]
+        for which in FILTERS:
+            if label in res.get(which, {}):
+                continue
+            res.setdefault(which, {})[label] = cell(which, angle, noise, a.n, a.workers)
+            print(which, label, res[which][label], flush=True)
+            with open(a.out, "w") as f:
+                json.dump(res, f, indent=1)
+
+
+if __name__ == "__main__":
+    main()
