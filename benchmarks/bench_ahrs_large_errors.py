@@ -16,15 +16,9 @@ import json
 import os
 import time
 
-import numpy as np
-
 from ambient.experiments import estimation as E
 
-COLUMNS = {
-    f"{'haar' if a is None else int(a)}_{'noise' if z else 'clean'}": (a, z)
-    for z in (False, True)
-    for a in E.LARGE_ERRORS
-}
+COLUMNS = {E._large_error_label(a, z): (a, z) for z in (False, True) for a in E.LARGE_ERRORS}
 FILTERS = ("ahrs_mahony", "ahrs_ekf")
 
 
@@ -32,14 +26,7 @@ def cell(which: str, angle, noise: bool, n: int, workers: int) -> dict:
     make = functools.partial(E.large_error_scenario, angle_deg=angle, noise=noise, duration=100.0)
     t = time.time()
     r = E.ahrs_runs(which, make, n, seed=2, workers=workers)
-    return {
-        "n": n,
-        "seed": 2,
-        "converged_fraction": float(np.mean(r["final"] < E.CONVERGED_DEG * E.DEG)),
-        "t_conv_median_s": E._quantile(r["t_conv"], 50),
-        "t_conv_p90_s": E._quantile(r["t_conv"], 90),
-        "seconds": time.time() - t,
-    }
+    return {"n": n, "seed": 2, **E._convergence(r), "seconds": time.time() - t}
 
 
 def main() -> None:
@@ -49,7 +36,10 @@ def main() -> None:
     p.add_argument("--out", default="benchmarks/results/estimation_ahrs_large_n1000.json")
     p.add_argument("--only", nargs="*", choices=sorted(COLUMNS), default=None)
     a = p.parse_args()
-    res = json.load(open(a.out)) if os.path.exists(a.out) else {}
+    res = {}
+    if os.path.exists(a.out):
+        with open(a.out) as f:
+            res = json.load(f)
     for label in a.only or COLUMNS:
         angle, noise = COLUMNS[label]
         for which in FILTERS:

@@ -206,8 +206,8 @@ class NavigationEKF(eqx.Module):
     ([``propagate``][ambient.estimation.NavigationEKF.propagate]); ``F``, ``G0``, ``G1`` its
     Jacobians by autodiff; ``P- = F P F^T + G Q_imu G^T`` with ``G = G0 + G1`` (+
     ``bias_walk_std^2 dt`` on the bias): each gyro sample bounds two periods, and over many
-    periods its noise adds up as a random walk with ``G``'s variance a period, twice what
-    ``G0 Q G0^T + G1 Q G1^T`` (the periods taken as independent) gives.
+    periods its noise adds up as a random walk with ``G``'s variance a period, about twice
+    (``G0 ~ G1``) what ``G0 Q G0^T + G1 Q G1^T`` (the periods taken as independent) gives.
 
     **Update** with the current position fix and directions, ``h(x) = (p, (R^T a_i)_i)``,
     ``H = dh/dx`` by autodiff; the correction ``K nu`` read in the error coordinates by the
