@@ -171,7 +171,7 @@ def run_batch(
         if i > 0:  # the first chunk pays the compilation
             elapsed += time.perf_counter() - t0
             steps += chunk * (len(ts) - 1)
-    sums = {k: sum(p[k] for p in parts) for k in _SUMS}
+    sums = {k: np.asarray(sum(p[k] for p in parts)) for k in _SUMS}
     per_run = {k: np.concatenate([p[k] for p in parts]) for k in _PER_RUN}
     return BatchStats(
         np.asarray(ts),
