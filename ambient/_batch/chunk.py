@@ -22,7 +22,7 @@ from .._errors import ArgumentError
 from .._simulation.compile import LEAN_COMPILER_OPTIONS, filter_jit
 from .._simulation.scalarize import FAST_COMPILER_OPTIONS
 from .._simulation.solve import Integrator, solve
-from .._simulation.status import CONVERGED, NOT_CONVERGED, SUCCESS, batch_names, classify
+from .._simulation.status import CONVERGED, judge, names
 
 
 class BatchSpec(eqx.Module):
@@ -128,10 +128,9 @@ def _summarize(spec: BatchSpec, system, controller, x0):
     below = err <= spec.threshold
     # stays[k]: the error is below the threshold at every save time from ts[k] to the end.
     stays = jnp.flip(jnp.cumprod(jnp.flip(below).astype(jnp.int32)) > 0)
-    drift = jax.vmap(system.manifold_error)(xs)
-    margin = jax.vmap(system.state_margin)(xs, x_refs)
-    failure, t_failed, max_drift = classify(code, ts, xs, drift, spec.drift_bound, margin)
-    status = jnp.where(failure != SUCCESS, failure, jnp.where(below[-1], CONVERGED, NOT_CONVERGED))
+    status, t_failed, max_drift, _ = judge(
+        system, ts, xs, x_refs, code, spec.drift_bound, converged=below[-1]
+    )
     t_converged = jnp.where(status == CONVERGED, ts[jnp.argmax(stays)], jnp.nan)
     out = {
         "x0": x0,
@@ -184,5 +183,5 @@ def solve_chunk(spec: BatchSpec, x0s) -> dict[str, np.ndarray]:
         run = _solve_chunk_jit if spec.integrator.steps_per_save is None else _solve_chunk_lean_jit
     out = run(spec, x0s)
     out = {k: np.asarray(v) for k, v in out.items()}
-    out["status"] = batch_names(out["status"])  # names as they leave the computation
+    out["status"] = names(out["status"])  # names as they leave the computation
     return out

@@ -1,22 +1,18 @@
-"""How a run ended: one vocabulary of named statuses, [``Status``][ambient.Status], shared by
-[``Trajectory``][ambient.Trajectory], [``BatchResult``][ambient.BatchResult], sweep chunk files
-and reports. Inside ``jit``/``vmap`` a status is a small integer code; it becomes a name as it
-leaves the compiled computation (``names``).
+"""How a run ended: one vocabulary of named statuses, [``Status``][ambient.Status], and one
+function that computes it (``judge``), asked by every place that reports a run:
+[``Trajectory``][ambient.Trajectory] (``simulate``), each row of a
+[``BatchResult``][ambient.BatchResult] (``simulate_batch``, sweep chunk files, reports) and each
+trajectory of a [``MonteCarloCost``][ambient.MonteCarloCost]. Inside ``jit``/``vmap`` a status
+is a small integer code, one per name (``Status.code``); it becomes a name as it leaves the
+compiled computation (``names``).
 
-- ``success`` (a single run), or in a batch ``converged`` / ``not_converged``.
-- ``diverged``: the solver stopped early for a reason other than the step limit, or the state
-  left the bounds its system declares
-  ([``state_margin``][ambient.AbstractSystem.state_margin] not positive: a vehicle 1 km off its
-  reference).
-- ``non_finite``: the state (or the controller's output) became NaN or infinite.
-- ``max_steps``: the solver took ``max_steps`` steps before reaching ``ts[-1]``.
-- ``left_manifold``: the state stayed finite, but its manifold error rose more than
-  ``drift_tol`` above its initial value.
+The names, their codes and what they mean are in [``Status``][ambient.Status].
 """
 
 from __future__ import annotations
 
 import enum
+from typing import NamedTuple
 
 import diffrax
 import jax
@@ -25,8 +21,26 @@ import numpy as np
 
 
 class Status(enum.StrEnum):
-    """The named statuses of a run (``str`` values: ``traj.status == "success"`` holds, and a
-    batch's ``status`` is an array of these names)."""
+    """The named statuses of a run: ``str`` values, so ``traj.status == "success"`` holds, and
+    a batch's ``status`` is an array of these names. One function computes them for a single
+    run ([``Trajectory``][ambient.Trajectory]), a batch row
+    ([``BatchResult``][ambient.BatchResult]) and a trajectory of a
+    [``MonteCarloCost``][ambient.MonteCarloCost], so a failure has the same name everywhere.
+
+    | name | code | meaning |
+    | --- | ---: | --- |
+    | ``success`` | 0 | a run that did not fail (a single run, or a trajectory of a cost) |
+    | ``converged`` | 1 | a batch row that did not fail and ended within the batch's threshold |
+    | ``not_converged`` | 2 | a batch row that did not fail and ended above the threshold |
+    | ``diverged`` | 3 | the solver stopped early for a reason other than the step limit, or the state left the bounds its system declares ([``state_margin``][ambient.AbstractSystem.state_margin] not positive: a vehicle 1 km off its reference, or one that fell) |
+    | ``non_finite`` | 4 | the state (or the controller's output) became NaN or infinite |
+    | ``max_steps`` | 5 | the solver took ``max_steps`` steps before reaching ``ts[-1]`` |
+    | ``left_manifold`` | 6 | the state stayed finite, but its manifold error rose more than ``drift_tol`` above its initial value |
+
+    A batch asks one more question than a single run (did the error end below the threshold?), so
+    its rows that did not fail are ``converged`` or ``not_converged`` where a single run is
+    ``success``; the failures are the same names, computed the same way, everywhere.
+    """
 
     SUCCESS = "success"
     CONVERGED = "converged"
@@ -36,39 +50,40 @@ class Status(enum.StrEnum):
     MAX_STEPS = "max_steps"
     LEFT_MANIFOLD = "left_manifold"
 
+    @property
+    def code(self) -> int:
+        """The integer code of this status inside ``jit`` (its place in this enum)."""
+        return _ORDER.index(self)
 
-# The codes inside jit. SUCCESS = 0 splits into CONVERGED = 0 and NOT_CONVERGED = 1 in a batch.
-SUCCESS = 0
-CONVERGED = 0
-NOT_CONVERGED = 1
-DIVERGED = 2
-NON_FINITE = 3
-MAX_STEPS = 4
-LEFT_MANIFOLD = 5
+    @property
+    def failed(self) -> bool:
+        """Whether this status is a failure (``diverged``, ``non_finite``, ``max_steps``,
+        ``left_manifold``)."""
+        return self in FAILURES
+
+
+_ORDER = tuple(Status)
+SUCCESS = Status.SUCCESS.code
+CONVERGED = Status.CONVERGED.code
+NOT_CONVERGED = Status.NOT_CONVERGED.code
+DIVERGED = Status.DIVERGED.code
+NON_FINITE = Status.NON_FINITE.code
+MAX_STEPS = Status.MAX_STEPS.code
+LEFT_MANIFOLD = Status.LEFT_MANIFOLD.code
 FAILURES = (Status.DIVERGED, Status.NON_FINITE, Status.MAX_STEPS, Status.LEFT_MANIFOLD)
-_FAILURE_CODES = (DIVERGED, NON_FINITE, MAX_STEPS, LEFT_MANIFOLD)
-#: Names by code, for a single run and for a batch.
-RUN_NAMES = {SUCCESS: Status.SUCCESS, **dict(zip(_FAILURE_CODES, FAILURES, strict=True))}
-BATCH_NAMES = (Status.CONVERGED, Status.NOT_CONVERGED, *FAILURES)
 #: The longest name, so an array of names has one fixed-width dtype.
 NAME_DTYPE = f"<U{max(len(s.value) for s in Status)}"
+_NAMES = np.array([s.value for s in _ORDER], dtype=NAME_DTYPE)
 
 
-def run_status(code: int) -> Status:
-    """The name of a single run's code."""
-    return RUN_NAMES[int(code)]
+def status_of(code) -> Status:
+    """The [``Status``][ambient.Status] of one code."""
+    return _ORDER[int(code)]
 
 
-def run_names(codes) -> np.ndarray:
-    """An array of single-run codes as an array of names (dtype ``NAME_DTYPE``)."""
-    table = np.array([RUN_NAMES.get(i, Status.DIVERGED).value for i in range(6)], NAME_DTYPE)
-    return table[np.asarray(codes, dtype=np.intp)]
-
-
-def batch_names(codes) -> np.ndarray:
-    """An array of batch codes as an array of names (dtype ``NAME_DTYPE``)."""
-    table = np.array([s.value for s in BATCH_NAMES], dtype=NAME_DTYPE)
-    return table[np.asarray(codes, dtype=np.intp)]
+def names(codes) -> np.ndarray:
+    """An array of codes as an array of names (dtype ``NAME_DTYPE``, the same shape)."""
+    return _NAMES[np.asarray(codes, dtype=np.intp)]
 
 
 def solver_code(result) -> jax.Array:
@@ -84,24 +99,53 @@ def solver_code(result) -> jax.Array:
     )
 
 
-def classify(code, ts, xs, drift, drift_bound, margin=None):
-    """``(status, t_failure, max_drift)`` of one trajectory.
+class Verdict(NamedTuple):
+    """What ``judge`` says of one trajectory: ``status`` (a code), ``t_failure`` (the first
+    save time at which it failed, ``nan`` when it did not), ``max_drift`` (the largest finite
+    manifold error over the save times, ``nan`` when there is none) and ``manifold_errors``
+    (the manifold error at each save time, shape ``(T,)``)."""
 
-    **Arguments:** ``code`` from ``solver_code``; ``ts`` (``(T,)``); ``xs``
-    (``(T, n)``); ``drift``, the manifold error at each save time (``(T,)``);
-    ``drift_bound``, ``drift_tol`` (``inf`` for none); ``margin``, the system's
-    ``state_margin`` at each save time (``(T,)``, ``None``: no bounds): a finite trajectory
-    whose margin is not positive at some save time is ``DIVERGED``.
+    status: jax.Array
+    t_failure: jax.Array
+    max_drift: jax.Array
+    manifold_errors: jax.Array
 
-    **Returns:** the status code (``SUCCESS`` or a failure), the first save time at which
-    the trajectory failed (``nan`` when it did not: for the solver failures the first save
-    time not reached or not finite, for ``left_manifold`` the first save time beyond the
-    drift bound, for a state out of bounds the first save time out of them) and the largest finite manifold error over the save times.
+
+def judge(system, ts, xs, x_refs, code, drift_bound, converged=None) -> Verdict:
+    """The status of one trajectory: the one computation behind every status the library
+    reports (module docstring). Written for one trajectory; ``jax.vmap`` it for a batch.
+
+    **Arguments:** ``system``, whose ``manifold_error`` and ``state_margin`` it asks;
+    ``ts`` (``(T,)``); ``xs``, the states (``(T, n)``); ``x_refs``, the reference at each save
+    time (``(T, n)``); ``code``, the solver's verdict (``solver_code``); ``drift_bound``,
+    ``drift_tol`` (``inf`` for none); ``converged``, for a batch row, whether its error ended
+    within the threshold (a boolean scalar; ``None`` for a single run).
+
+    **Returns:** a ``Verdict``. Without ``converged`` a run that did not fail is ``SUCCESS``;
+    with it, ``CONVERGED`` or ``NOT_CONVERGED``. A status is never differentiated: its inputs
+    pass through ``stop_gradient``.
     """
+    xs, x_refs = jax.lax.stop_gradient((xs, x_refs))
+    drift = jax.vmap(system.manifold_error)(xs)
+    margin = jax.vmap(system.state_margin)(xs, x_refs)
+    status, t_failure, max_drift = _classify(code, ts, xs, drift, drift_bound, margin)
+    if converged is not None:
+        finished = jnp.where(converged, CONVERGED, NOT_CONVERGED)
+        status = jnp.where(status == SUCCESS, finished, status)
+    return Verdict(status, t_failure, max_drift, drift)
+
+
+def _classify(code, ts, xs, drift, drift_bound, margin):
+    """``(status, t_failure, max_drift)`` from the solver's code, the states, the manifold
+    errors and the state margins at each save time (``judge``). The solver's own verdict
+    comes first; then a state that is not finite, one beyond the drift bound, one out of
+    bounds (margin not positive). ``t_failure``: for the solver failures the first save time
+    not reached or not finite, for ``left_manifold`` the first save time beyond the drift
+    bound, for a state out of bounds the first save time out of them."""
     finite = jnp.all(jnp.isfinite(xs), axis=1)
     off = drift > drift[0] + drift_bound  # NaN compares False; inf (outside W) counts
-    out = jnp.zeros(ts.shape, bool) if margin is None else margin <= 0  # NaN compares False
-    # The solver's own verdict first (after a failure diffrax fills the rest with inf).
+    out = margin <= 0  # NaN compares False
+    # After a failure diffrax fills the remaining rows with inf.
     status = jnp.where(
         code != SUCCESS,
         code,

@@ -15,16 +15,14 @@ from .._core.controller import explain_failure
 from .._core.layout import StateLayout
 from .._errors import UnknownKeyError
 from .._files import writing
-from .status import Status, classify, run_status
+from .status import Status, judge, status_of
 
 
 @eqx.filter_jit
 def _references_and_metrics(system, controller, ts, xs, code, drift_bound):
     x_refs, _ = jax.vmap(controller.reference)(ts)
-    drift = jax.vmap(system.manifold_error)(xs)
-    margin = jax.vmap(system.state_margin)(xs, x_refs)
-    status, t_failure, max_drift = classify(code, ts, xs, drift, drift_bound, margin)
-    return x_refs, jax.vmap(system.metrics)(xs, x_refs), drift, status, t_failure, max_drift
+    verdict = judge(system, ts, xs, x_refs, code, drift_bound)
+    return x_refs, jax.vmap(system.metrics)(xs, x_refs), verdict
 
 
 def _metric_order(system, x, x_ref) -> list[str]:
@@ -56,7 +54,8 @@ class Trajectory:
       limit was reached before ``ts[-1]``), ``"non_finite"`` (the state became NaN or
       infinite), ``"left_manifold"`` (finite, but the manifold error rose more than
       ``drift_tol`` above its initial value) or ``"diverged"`` (the solver stopped for
-      another reason). [``message``][ambient.Trajectory.message] says it in words.
+      another reason, or the state left the bounds its system declares); the table of
+      names is [``Status``][ambient.Status]'s. [``message``][ambient.Trajectory.message] says it in words.
     - ``t_failure``: the first save time at which the run failed (not reached, not finite,
       or beyond the drift bound); ``nan`` on success.
     - ``layout``: the system's [``StateLayout``][ambient.StateLayout];
@@ -110,9 +109,10 @@ class Trajectory:
         solve's (``nan``: none)."""
         drift_tol = None if options is None else options.drift_tol
         bound = jnp.asarray(np.inf if drift_tol is None else drift_tol, dtype=jnp.float64)
-        x_refs, batched, drift, status, t_failure, max_drift = _references_and_metrics(
+        x_refs, batched, verdict = _references_and_metrics(
             system, controller, ts, xs, jnp.asarray(code), bound
         )
+        status = status_of(verdict.status)
         # jax returns dicts with sorted keys; keep the system's order for CSV columns/plots.
         # The order is read from a trace, not a concrete call: a failed run's states are not
         # finite (nor rotations), and a concrete metric would raise on them.
@@ -126,15 +126,15 @@ class Trajectory:
             zs=np.asarray(zs),
             x_refs=np.asarray(x_refs),
             metrics={k: np.asarray(v) for k, v in metrics.items()},
-            status=run_status(status),
-            t_failure=float(t_failure),
+            status=status,
+            t_failure=float(verdict.t_failure),
             layout=system.layout,
-            manifold_errors=np.asarray(drift),
-            max_drift=float(max_drift),
+            manifold_errors=np.asarray(verdict.manifold_errors),
+            max_drift=float(verdict.max_drift),
             n_steps=n_steps,
             max_steps=None if options is None else options.max_steps,
             drift_tol=drift_tol,
-            explanation=_explain(controller, run_status(status), ts, xs, np.asarray(zs), us, x0),
+            explanation=_explain(controller, status, ts, xs, np.asarray(zs), us, x0),
             t_stalled=float(t_stalled),
         )
 

@@ -32,7 +32,7 @@ from .._simulation.simulate import check_modules
 from .._simulation.solve import Integrator, solve
 from .._simulation.solvers import RK4
 from .._simulation.stability import check_initial_states
-from .._simulation.status import SUCCESS, classify, run_names
+from .._simulation.status import SUCCESS, judge, names
 from .._validate import as_real_array, check_finite, positive_int, positive_number, shape_str
 
 #: ``running_cost(t, x, u, x_ref, u_ref) -> scalar``, written for one time and one state.
@@ -105,9 +105,11 @@ def trajectory_cost(
     The integral is the trapezoidal rule on the save grid ``ts`` of
     [``ambient.solve_closed_loop``][] (with ``ts`` on the step grid it uses every step).
     Works on one ``x0`` (shape ``(n,)``); ``jax.vmap`` it for a batch. A trajectory that
-    fails (non-finite state, solver failure, or with ``drift_bound`` a manifold error rising
-    more than that above its start: the statuses of [``ambient.simulate``][]) gives ``nan``, so
-    a failure is never silently a low cost. ``checkpoints`` is the number of states
+    fails (non-finite state, solver failure, a state out of the bounds the system declares
+    with its [``state_margin``][ambient.AbstractSystem.state_margin], or with ``drift_bound``
+    a manifold error rising more than that above its start: the statuses of
+    [``ambient.simulate``][], computed by the same function) gives ``nan``, so a failure is
+    never silently a low cost. ``checkpoints`` is the number of states
     ``diffrax.RecursiveCheckpointAdjoint`` keeps for the backward pass (``None``:
     ``log(max_steps)``).
 
@@ -122,7 +124,8 @@ def trajectory_cost(
 def _cost_and_status(
     system, controller, x0, ts, solver, dt0, max_steps, running_cost, checkpoints, drift_bound
 ):
-    """``(J, status code, t_failure)`` of one trajectory (``status.classify``)."""
+    """``(J, status code, t_failure)`` of one trajectory (the status by ``status.judge``, as
+    ``simulate``'s)."""
     adjoint = diffrax.RecursiveCheckpointAdjoint(checkpoints=checkpoints)
     integrator = Integrator(solver, diffrax.ConstantStepSize(), dt0, max_steps, adjoint)
     sol = solve(system, controller, x0, ts, integrator)
@@ -130,8 +133,7 @@ def _cost_and_status(
     x_refs, u_refs = jax.vmap(controller.reference)(ts)
     ell = jax.vmap(running_cost)(ts, xs, us, x_refs, u_refs)
     total = jnp.sum(0.5 * (ell[1:] + ell[:-1]) * jnp.diff(ts))
-    drift = jax.lax.stop_gradient(jax.vmap(system.manifold_error)(xs))
-    code, t_failure, _ = classify(sol.code, ts, xs, drift, drift_bound)
+    code, t_failure, _, _ = judge(system, ts, xs, x_refs, sol.code, drift_bound)
     ok = sol.ok & (code == SUCCESS)
     return jnp.where(ok, total, jnp.nan), code, t_failure
 
@@ -283,9 +285,11 @@ class MonteCarloCost(eqx.Module):
     def status(self, system: AbstractSystem, controller: AbstractController) -> np.ndarray:
         """How each trajectory ended, shape ``(N,)``: [``Status``][ambient.Status] names
         (``"success"``, ``"non_finite"``, ``"max_steps"``, ``"left_manifold"``,
-        ``"diverged"``), as [``ambient.simulate``][] would report them."""
+        ``"diverged"``), computed by the one status function of [``ambient.simulate``][], so
+        each is what ``simulate`` reports for that trajectory (a vehicle that falls out of its
+        system's bounds is ``"diverged"`` here too)."""
         _check_if_concrete(self, system, controller)
-        return run_names(np.asarray(_chunk_costs(self, system, controller)[1]).reshape(-1))[
+        return names(np.asarray(_chunk_costs(self, system, controller)[1]).reshape(-1))[
             self._real()
         ]
 
@@ -312,7 +316,7 @@ class MonteCarloCost(eqx.Module):
         [``status``][ambient.MonteCarloCost.status] of every trajectory from the same run."""
         _check_if_concrete(self, system, controller)
         (value, codes), grads = _value_and_grad(self, (system, controller))
-        return value, grads, run_names(np.asarray(codes).reshape(-1))[self._real()]
+        return value, grads, names(np.asarray(codes).reshape(-1))[self._real()]
 
     def _real(self) -> np.ndarray:
         return np.asarray(self.weights).reshape(-1) > 0

@@ -314,7 +314,9 @@ def tune(
       failed) does: ``"raise"`` (default) stops with a
       [``TuningError``][ambient.TuningError] naming the step and the trajectories' statuses;
       ``"skip"`` leaves ``theta`` unchanged there (``optax.apply_if_finite``) and records
-      ``nan``.
+      ``nan``. With the cost's ``failure_cost``, a step at which every trajectory fails
+      (a finite cost, the penalty) stops with a [``TuningError``][ambient.TuningError] in
+      either mode: no trajectory is left to give a gradient.
 
     **Returns:** a [``TuneResult``][ambient.TuneResult] holding the parameters with the lowest cost
     seen.
@@ -340,6 +342,8 @@ def tune(
         norm = _norm(grads)
         if on_non_finite == "raise" and not (np.isfinite(loss) and np.isfinite(norm)):
             raise TuningError(_non_finite_message(k, loss, norm, status))
+        if np.isfinite(loss) and np.all(status != "success"):  # all at failure_cost
+            raise TuningError(_all_failed_message(k, loss, status))
         losses.append(loss if np.isfinite(loss) else np.nan)
         norms.append(norm)
         thetas.append(theta)
@@ -389,14 +393,29 @@ def _check_arguments(
     return steps
 
 
-def _non_finite_message(k: int, loss: float, norm: float, status: np.ndarray) -> str:
-    where = "at the starting gains (step 0)" if k == 0 else f"at step {k} (after {k} updates)"
-    what = f"the cost is {loss!r}" if not np.isfinite(loss) else f"the gradient norm is {norm!r}"
+def _where(k: int) -> str:
+    return "at the starting gains (step 0)" if k == 0 else f"at step {k} (after {k} updates)"
+
+
+def _count_statuses(status: np.ndarray) -> str:
     names, counts = np.unique(status, return_counts=True)
-    statuses = ", ".join(f"{n} {c}" for n, c in zip(names.tolist(), counts.tolist(), strict=True))
+    return ", ".join(f"{n} {c}" for n, c in zip(names.tolist(), counts.tolist(), strict=True))
+
+
+def _all_failed_message(k: int, loss: float, status: np.ndarray) -> str:
     return (
-        f"tune stopped {where}: {what}. The {status.size} trajectories of the cost ended as: "
-        f"{statuses}. A closed loop that fails (a gain that destabilizes it, a step too long "
+        f"tune stopped {_where(k)}: all {status.size} trajectories of the cost failed "
+        f"({_count_statuses(status)}), so the cost is the cost's failure_cost ({loss!r}) with "
+        "no gradient to follow. Start from gains whose closed loop works on some of the sample (check "
+        "them with ambient.simulate), or a sample of initial states they can handle."
+    )
+
+
+def _non_finite_message(k: int, loss: float, norm: float, status: np.ndarray) -> str:
+    what = f"the cost is {loss!r}" if not np.isfinite(loss) else f"the gradient norm is {norm!r}"
+    return (
+        f"tune stopped {_where(k)}: {what}. The {status.size} trajectories of the cost ended "
+        f"as: {_count_statuses(status)}. A closed loop that fails (a gain that destabilizes it, a step too long "
         "for it) does this; lower learning_rate, or pass on_non_finite='skip' to step over "
         "such points."
     )

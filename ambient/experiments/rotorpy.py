@@ -8,9 +8,10 @@ frame drag and (optionally) wind, none of which the design model
 ([``Quadrotor``][ambient.quadrotor.Quadrotor]) has. Every flight starts on its reference's flat
 state at ``t = 0`` (position, velocity, attitude, rate) with the motors at the speeds of its
 flat input, and runs ``rotorpy``'s own loop at 100 Hz
-([``fly``][ambient.interop.rotorpy.fly]) for 5 s. Its status is ``rotorpy``'s
-(``over_speed``: a velocity component above 20 m/s, ``over_spin``: a rate above 100 rad/s),
-or ``diverged`` once it is 1 m off its path, else ``success``.
+([``fly``][ambient.interop.rotorpy.fly]) for 5 s. Its status is ``diverged`` at one of
+``rotorpy``'s safety exits (a velocity component above 20 m/s, a rate above 100 rad/s) or once
+it is 1 m off its path, else ``success``
+([``Flight``][ambient.interop.rotorpy.Flight] keeps which exit it was).
 
 - Trajectories: ``rotorpy``'s circle (``ThreeDCircularTraj``, radius 1 m, 0.2 Hz, level), its
   Lissajous figure-eight (``TwoDLissajous``, 1 m by 1 m, 1 and 2 rad/s) and its minimum-snap
@@ -218,7 +219,7 @@ def _row(names, flight, reference, quad_params) -> RotorpyRow:
         max_err_x=float(np.max(err_x)),
         rms_err_R_deg=float(np.sqrt(np.mean(err_R**2))),
         saturated_fraction=float(np.mean(saturated)),
-        status=flight.status,
+        status=str(flight.status),
         time=flight.time,
         err_x=err_x,
         err_R_deg=err_R,

@@ -61,6 +61,7 @@ from .._errors import (
     ReferenceTrajectoryError,
     ShapeError,
 )
+from .._simulation.status import Status
 from .._validate import concrete_matrix, positive_number, require
 from ..quadrotor.model import GRAVITY, Quadrotor, pack_state, unpack_state
 from ..quadrotor.reference import FlatReference
@@ -524,31 +525,37 @@ def reference_from_rotorpy(
 class Flight:
     """One flight of [``fly``][]: ``time`` (shape ``(N,)``), ``state``, ``control`` and
     ``flat`` (dicts of arrays with a leading axis of ``N``, as ``rotorpy.simulate`` returns
-    them) and ``status``: ``"success"`` (ran to ``t_final``), ``"over_speed"``,
-    ``"over_spin"`` (``rotorpy``'s safety exits), ``"diverged"`` (farther than
-    ``position_bound`` from the trajectory) or ``"non_finite"`` (a command was NaN or
-    infinite)."""
+    them), ``status``, a [``Status``][ambient.Status] of the library's one vocabulary:
+    ``"success"`` (ran to ``t_final``), ``"diverged"`` (the vehicle left its bounds: farther
+    than ``position_bound`` from the trajectory, or one of ``rotorpy``'s safety exits) or
+    ``"non_finite"`` (a command was NaN or infinite), and ``reason``, which exit ended it in
+    words (``""`` on success): ``rotorpy``'s ``over_speed`` (a velocity component above
+    20 m/s) and ``over_spin`` (a rate above 100 rad/s) are both ``diverged``, told apart here."""
 
     time: np.ndarray
     state: dict[str, np.ndarray]
     control: dict[str, np.ndarray]
     flat: dict[str, np.ndarray]
-    status: str
+    status: Status
+    reason: str = ""
 
 
 def _merge(dicts: Sequence[Mapping]) -> dict[str, np.ndarray]:
     return {k: np.array([d[k] for d in dicts]) for k in dicts[0]}
 
 
-def _exit(state: Mapping, control: Mapping, flat: Mapping, bound: float | None) -> str | None:
+def _exit(
+    state: Mapping, control: Mapping, flat: Mapping, bound: float | None
+) -> tuple[Status, str] | None:
+    """``(status, reason)`` of the exit a flight takes at this step, ``None`` for none."""
     if not all(np.all(np.isfinite(np.asarray(v, dtype=np.float64))) for v in control.values()):
-        return "non_finite"
+        return Status.NON_FINITE, "a command was NaN or infinite"
     if bound is not None and not np.linalg.norm(state["x"] - flat["x"]) <= bound:
-        return "diverged"
+        return Status.DIVERGED, f"farther than position_bound = {bound:g} m from the trajectory"
     if np.any(np.abs(state["v"]) > 20):  # rotorpy.simulate.safety_exit's thresholds
-        return "over_speed"
+        return Status.DIVERGED, "over_speed: a velocity component above 20 m/s"
     if np.any(np.abs(state["w"]) > 100):
-        return "over_spin"
+        return Status.DIVERGED, "over_spin: a body rate above 100 rad/s"
     return None
 
 
@@ -588,10 +595,10 @@ def fly(
     state[0]["wind"] = wind.update(0, state[0]["x"])
     flat = [trajectory.update(time[-1])]
     control = [controller.update(time[-1], state[-1], flat[-1])]
-    status = None
+    exit_ = None
     while True:
-        status = status or _exit(state[-1], control[-1], flat[-1], bound)
-        if status or time[-1] >= t_final:
+        exit_ = exit_ or _exit(state[-1], control[-1], flat[-1], bound)
+        if exit_ or time[-1] >= t_final:
             break
         time.append(time[-1] + dt)
         state[-1]["wind"] = wind.update(time[-1], state[-1]["x"])
@@ -603,5 +610,5 @@ def fly(
         _merge(state),
         _merge(control),
         _merge(flat),
-        "success" if status is None else status,
+        *((Status.SUCCESS, "") if exit_ is None else exit_),
     )
