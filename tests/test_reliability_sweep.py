@@ -201,12 +201,12 @@ def test_a_changed_module_global_is_noticed_on_resume(tmp_path, monkeypatch):
 
 def test_the_fingerprint_is_the_same_in_every_process():
     # It used to hash the pytree's repr, which holds function addresses.
-    from ambient._batch.store import fingerprint
+    from ambient._batch.fingerprint import fingerprint
 
     code = (
         f"import sys; sys.path.insert(0, {os.path.dirname(__file__)!r})\n"
         f"import ambient, {__name__} as t\n"
-        "from ambient._batch.store import fingerprint\n"
+        "from ambient._batch.fingerprint import fingerprint\n"
         "print(fingerprint(ambient.ConstrainedSystem(t._falling, 2, 1, t._circle)))\n"
     )
     proc = subprocess.run(

@@ -36,9 +36,9 @@ from .._validate import (
 )
 from .chunk import BatchSpec, stack_modules
 from .executors import check_client
+from .fingerprint import digest, fingerprint
 from .result import BatchResult
 from .states import SampledStates
-from .store import digest, fingerprint
 
 #: A sweep holds at most this many chunks (raise ``chunk_size`` beyond).
 MAX_CHUNKS = 1_000_000

@@ -11,7 +11,7 @@ import numpy as np
 
 from .._errors import ArgumentTypeError, ShapeError
 from .._validate import describe, positive_int, random_key, shape_str
-from .store import digest, fingerprint
+from .fingerprint import digest, fingerprint
 
 #: Rows are drawn in blocks of this many (a multiple of every SIMD width).
 BLOCK = 64

@@ -2,8 +2,8 @@
 
 The plan (``plan.py``) checks the arguments and splits ``N`` initial states into chunks of
 ``chunk_size`` (the last one padded, so one compilation serves all); when a ``directory`` is
-given a ``Store`` (``store.py``: manifest, chunk files, fingerprint, lock) loads the chunks a
-previous run finished; an executor (``executors.py``: threads here, or Dask) solves the others
+given a ``Store`` (``store.py``, over ``files.py``, ``fingerprint.py`` and ``lock.py``) loads
+the chunks a previous run finished; an executor (``executors.py``: threads here, or Dask) solves the others
 with ``solve_chunk`` and the store writes each as it finishes; the result concatenates them.
 """
 
@@ -21,9 +21,10 @@ from .._core.system import AbstractSystem
 from .._errors import SweepFileError, SweepNotFoundError
 from .._simulation.options import SolveOptions
 from .executors import run_plan
+from .files import MANIFEST, read_manifest
 from .plan import check_callbacks, plan_sweep
 from .result import BatchResult
-from .store import MANIFEST, Store, load_chunks, open_store, read_manifest
+from .store import Store, load_chunks, open_store
 
 
 def simulate_batch(
