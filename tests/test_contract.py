@@ -75,6 +75,9 @@ class QuaternionAttitude(ambient.AbstractSystem):
     def state_margin(self, x, x_ref):
         return jnp.inf
 
+    def prepare(self):
+        return self
+
 
 def state(q, w=(0.0, 0.0, 0.0)):
     return np.concatenate([np.asarray(q, dtype=float), np.asarray(w, dtype=float)])
@@ -289,6 +292,9 @@ class DoubleIntegrator(ambient.AbstractSystem):
 
     def state_margin(self, x, x_ref):
         return jnp.inf
+
+    def prepare(self):
+        return self
 
 
 def test_an_unconstrained_system_has_no_constraint_term():

@@ -119,6 +119,7 @@ def _equal(a: Any, b: Any) -> bool:
 def _summarize(spec: BatchSpec, system, controller, x0):
     """Run one trajectory and reduce it; written for one ``x0`` of shape ``(n,)``."""
     ts = spec.ts
+    system = system.prepare()
     sol = solve(system, controller, x0, ts, spec.integrator, scalarized=spec.fast)
     xs, us, code = sol.xs, sol.us, sol.code
     x_refs, _ = jax.vmap(controller.reference)(ts)

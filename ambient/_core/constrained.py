@@ -166,6 +166,10 @@ class ConstrainedSystem(AbstractSystem):
         """No state bounds: ``inf``."""
         return jnp.asarray(jnp.inf)
 
+    def prepare(self):
+        """Nothing derived: ``self``."""
+        return self
+
 
 def _manifold_dim(manifold_dim, n: int, q: int) -> int:
     """``dim M``, default ``n - q``; ``max(0, n - q) <= dim M < n``."""

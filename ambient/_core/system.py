@@ -37,8 +37,10 @@ class AbstractSystem(eqx.Module):
     [``manifold``][ambient.AbstractSystem.manifold] (properties),
     [``dynamics``][ambient.AbstractSystem.dynamics],
     [``metrics``][ambient.AbstractSystem.metrics] (often just
-    [``standard_metrics``][ambient.AbstractSystem.standard_metrics]) and
-    [``input_metrics``][ambient.AbstractSystem.input_metrics].
+    [``standard_metrics``][ambient.AbstractSystem.standard_metrics]),
+    [``input_metrics``][ambient.AbstractSystem.input_metrics],
+    [``state_margin``][ambient.AbstractSystem.state_margin] and
+    [``prepare``][ambient.AbstractSystem.prepare].
 
     **What every system then has**, from the manifold it composes:
     [``constraint``][ambient.AbstractSystem.constraint],
@@ -106,6 +108,15 @@ class AbstractSystem(eqx.Module):
         """A scalar, positive while ``x`` (shape ``(n,)``) is within the bounds the model
         declares around the reference ``x_ref`` (``inf`` for none). A run whose margin is not
         positive at a save time ends ``diverged``, never ``success``."""
+
+    @abc.abstractmethod
+    def prepare(self) -> AbstractSystem:
+        """This system with every quantity it derives from its own fields computed anew from
+        them (``self`` for a model that keeps none): an inverse a model keeps rather than
+        solve at every step, say. The library calls it at the start of every run and design,
+        inside the compiled graph (the solve core, a batch row's and a cost trajectory's
+        summary, ``linearize``), so a field replaced with ``eqx.tree_at``, drawn per row of a
+        batch or traced by ``jax.grad`` never meets a stale derived value there."""
 
     # -- from the manifold and the layout ------------------------------------------------
     def constraint(self, x) -> jax.Array:

@@ -95,6 +95,7 @@ def linearize(
 # alone (the equilibrium check) took 2.5 s of the quadrotor's 6.9 s hover design.
 @eqx.filter_jit
 def _at_point(system: AbstractSystem, x0, u0):
+    system = system.prepare()
     A, B = jacobians(system, x0, u0)
     return system.vector_field(x0, u0), A, B, system.constraint_jacobian(x0)
 
@@ -199,7 +200,7 @@ def linearize_along(
             raise ShapeError(
                 f"{name} must return shape ({dim},) for a scalar t, got shape {shape_str(shape)}."
             )
-    lin = TrajectoryLinearization(system, x_ref, u_ref)
+    lin = TrajectoryLinearization(system.prepare(), x_ref, u_ref)
     res = lin.residuals(ts_np)
     what = {
         "manifold": "leaves the manifold: manifold error of x0(t)",

@@ -42,6 +42,10 @@ class AbstractProcess(AbstractSystem):
         """No state bounds: ``inf``."""
         return jnp.asarray(jnp.inf)
 
+    def prepare(self):
+        """Nothing derived: ``self``."""
+        return self
+
 
 class _SO3Part(AbstractProcess):
     """The SO(3) constraint on the component ``R`` (first in the layout), composed."""

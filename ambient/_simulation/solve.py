@@ -118,6 +118,7 @@ def integrate(system, controller, x0, ts, integrator: Integrator, scalarized: bo
     ``integrator.steps_per_save`` is set, else ``diffeqsolve``), without ``solve``'s choice
     of path or its fallback; raises ``scalarize.Unsupported`` when ``scalarized`` fails."""
     n = x0.shape[0]
+    system = system.prepare()  # derived quantities from the fields as traced here
     field = closed_loop_field(system, controller)
     z0 = controller.init_state()
     solver = integrator.solver

@@ -20,6 +20,7 @@ from .status import Status, judge, status_of
 
 @eqx.filter_jit
 def _references_and_metrics(system, controller, ts, xs, code, drift_bound):
+    system = system.prepare()
     x_refs, _ = jax.vmap(controller.reference)(ts)
     verdict = judge(system, ts, xs, x_refs, code, drift_bound)
     return x_refs, jax.vmap(system.metrics)(xs, x_refs), verdict

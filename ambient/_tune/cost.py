@@ -128,6 +128,7 @@ def _cost_and_status(
     ``simulate``'s)."""
     adjoint = diffrax.RecursiveCheckpointAdjoint(checkpoints=checkpoints)
     integrator = Integrator(solver, diffrax.ConstantStepSize(), dt0, max_steps, adjoint)
+    system = system.prepare()
     sol = solve(system, controller, x0, ts, integrator)
     xs, us = sol.xs, sol.us
     x_refs, u_refs = jax.vmap(controller.reference)(ts)

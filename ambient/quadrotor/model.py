@@ -26,6 +26,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .. import _linalg
 from .._core.layout import Component, StateLayout, safe_norm
 from .._core.system import AbstractSystem
 from .._errors import ArgumentError
@@ -102,9 +103,11 @@ class Quadrotor(AbstractSystem):
     torque the four rotors can deliver: ``A clip(A^-1 u, f_min, f_max)``
     ([``applied_input``][ambient.quadrotor.Quadrotor.applied_input],
     [``allocation_matrix``][ambient.quadrotor.allocation_matrix]). ``J^-1`` and ``A^-1``
-    (the fields ``inertia_inverse`` and ``allocation_inverse``) are computed once, by NumPy,
-    when the model is built: construct a new ``Quadrotor`` to change a parameter, rather than
-    replacing a field with ``eqx.tree_at``.
+    (the fields ``inertia_inverse`` and ``allocation_inverse``) are derived from ``inertia``
+    and the rotor geometry when the model is built, and again by
+    [``prepare``][ambient.quadrotor.Quadrotor.prepare] at the start of every run and design,
+    so a parameter replaced with ``eqx.tree_at`` (or drawn per row of a batch) is never
+    integrated with the inverse of the old one.
 
     **Arguments** (defaults are Lee 2010's):
 
@@ -154,9 +157,9 @@ class Quadrotor(AbstractSystem):
     f_max: jax.Array
     position_bound: jax.Array
     yaw_first: jax.Array
-    # Derived once here, from the parameters above: an unrolled solve in every stage of every
-    # step was most of a quadrotor loop's compilation (the hover LQR's RK4 chunk: 6.6 s
-    # against 2.4 s). Build a new Quadrotor to change a parameter, never eqx.tree_at.
+    # Derived from the parameters above (prepare), once a run: an unrolled solve in every
+    # stage of every step was most of a quadrotor loop's compilation (the hover LQR's RK4
+    # chunk: 6.6 s against 2.4 s).
     allocation_inverse: jax.Array
     inertia_inverse: jax.Array
     state_dim: int = eqx.field(static=True)
@@ -197,9 +200,16 @@ class Quadrotor(AbstractSystem):
         if saturation not in ("clip", "yaw_first"):
             raise ArgumentError(f"saturation must be 'clip' or 'yaw_first', got {saturation!r}.")
         self.yaw_first = jnp.asarray(saturation == "yaw_first")
-        self.allocation_inverse = jnp.asarray(np.linalg.inv(A))
-        self.inertia_inverse = jnp.asarray(np.linalg.inv(inertia))
+        self.allocation_inverse, self.inertia_inverse = _inverses(A, self.inertia)
         self.state_dim, self.input_dim = 18, 4
+
+    def prepare(self) -> Quadrotor:
+        """This vehicle with ``allocation_inverse`` and ``inertia_inverse`` derived anew from
+        [``allocation``][ambient.quadrotor.Quadrotor.allocation] and ``inertia`` (the contract's
+        [``prepare``][ambient.AbstractSystem.prepare]): a traced or replaced parameter
+        reaches the dynamics, and its derivative reaches ``jax.grad``."""
+        inverses = _inverses(self.allocation(), self.inertia)
+        return eqx.tree_at(lambda q: (q.allocation_inverse, q.inertia_inverse), self, inverses)
 
     # -- the manifold: the rigid body's SO(3) part ---------------------------------------
     @property
@@ -324,6 +334,16 @@ class Quadrotor(AbstractSystem):
         dv = self.gravity * e3 - (f / self.mass) * (R @ e3)
         dOmega = self.inertia_inverse @ (M - jnp.cross(Omega, J @ Omega))
         return jnp.concatenate([v, dv, (R @ so3.hat(Omega)).reshape(9), dOmega])
+
+
+@jax.jit
+def _inverses(A, J) -> tuple[jax.Array, jax.Array]:
+    """``(A^-1, J^-1)`` of the allocation (``(4, 4)``) and the inertia (``(3, 3)``, SPD),
+    written out in JAX operations (``_linalg``): no LAPACK call, so a batch of drawn vehicles
+    cannot reach XLA:CPU's batched-solve hang."""
+    eye = jnp.eye(4, dtype=A.dtype)
+    A_inv = jax.vmap(lambda e: _linalg.solve(A, e), out_axes=1)(eye)
+    return A_inv, _linalg.spd_solve(J, jnp.eye(3, dtype=J.dtype))
 
 
 def _rotor_geometry(arm, rotor_positions, rotor_directions, c_tau_f: float = LEE_C_TAU_F):

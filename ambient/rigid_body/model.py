@@ -94,6 +94,10 @@ class AbstractRigidBody(AbstractSystem):
         """No state bounds: ``inf``."""
         return jnp.asarray(jnp.inf)
 
+    def prepare(self):
+        """Nothing derived: ``self``."""
+        return self
+
     # -- physics shared by the models ----------------------------------------------------
     def torque_free_input(self, x) -> jax.Array:
         """The input ``u`` that corresponds to zero torque: ``I^-1 (I Omega x Omega)``."""
