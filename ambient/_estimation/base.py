@@ -16,6 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._errors import CovarianceError
 from .._validate import is_concrete
 from ..manifolds import so3
 from .sensors import SensorData, SensorModel, check_initial_estimate, check_sensor_data
@@ -137,6 +138,26 @@ def _run(estimator: AbstractAttitudeEstimator, data: SensorData, R0_hat, P0) -> 
 def direction_noise(sensors: SensorModel) -> jax.Array:
     """The stacked direction-noise covariance ``diag(sigma_i^2 I_3)``, shape ``(3p, 3p)``."""
     return jnp.diag(jnp.repeat(sensors.direction_std**2, 3))
+
+
+def check_measurement_noise(estimator: str, Rm, *, fix: str = "") -> None:
+    """Refuse a measurement covariance ``Rm`` (diagonal, shape ``(q, q)``) that is not
+    positive definite: the innovation covariance ``H P H^T + Rm`` would be singular (``P`` has
+    rank 3 or 6 in the ambient coordinates) and the first update NaN. Concrete values only.
+
+    **Raises:** [``CovarianceError``][ambient.CovarianceError] naming ``estimator`` and the
+    variances."""
+    if not is_concrete(Rm):
+        return
+    var = np.diag(np.asarray(Rm))
+    if not np.all(var > 0):
+        raise CovarianceError(
+            f"{estimator} needs a positive definite measurement covariance, but its sensors "
+            f"give the variances {np.array2string(var, precision=4)} (eigenvalues of Rm): the "
+            "innovation covariance would be singular and the first update NaN. Build the "
+            f"filter on the sensors' noise model{fix} and feed it the noiseless data, or give "
+            "every sensor a standard deviation > 0."
+        )
 
 
 def joseph_update(P, H, K, Rm):

@@ -42,9 +42,15 @@ import jax
 import jax.numpy as jnp
 
 from .._linalg import spd_solve
-from .._validate import positive_int
+from .._validate import check_bool, positive_int
 from ..manifolds import so3
-from .base import AbstractAttitudeEstimator, EstimatorState, direction_noise, joseph_update
+from .base import (
+    AbstractAttitudeEstimator,
+    EstimatorState,
+    check_measurement_noise,
+    direction_noise,
+    joseph_update,
+)
 from .observer import rk4_step
 from .process import AttitudeKinematics
 from .sensors import SensorModel
@@ -87,7 +93,9 @@ class AmbientEKF(AbstractAttitudeEstimator):
     ``update_substeps`` (RK4 steps of the update's flow, default 8).
 
     **Raises:** [``ArgumentError``][ambient.ArgumentError] for ``update_substeps`` not a
-    positive integer, or ``k_e < 0``.
+    positive integer, or ``k_e < 0``; [``ArgumentTypeError``][ambient.ArgumentTypeError] for
+    ``estimate_bias`` not a bool; [``CovarianceError``][ambient.CovarianceError] for sensors
+    with a zero ``direction_std`` (such as ``sensors.noiseless()``).
     """
 
     sensors: SensorModel
@@ -103,9 +111,11 @@ class AmbientEKF(AbstractAttitudeEstimator):
         estimate_bias: bool = False,
         update_substeps: int = 8,
     ):
+        fix = " (e.g. AmbientEKF(benchmark_sensors()))"
+        check_measurement_noise("AmbientEKF", direction_noise(sensors), fix=fix)
         self.sensors = sensors
         self.process = AttitudeKinematics(k_e, estimate_bias)
-        self.estimate_bias = bool(estimate_bias)
+        self.estimate_bias = check_bool("estimate_bias", estimate_bias)
         self.update_substeps = positive_int("update_substeps", update_substeps)
 
     def _pack(self, R, b):

@@ -6,6 +6,8 @@ from __future__ import annotations
 import equinox as eqx
 import jax.numpy as jnp
 
+from .._errors import ArgumentTypeError, GainConditionError, ShapeError
+from .._validate import check_bool, describe, positive_number
 from ..manifolds import so3
 from .base import AbstractAttitudeEstimator, EstimatorState
 from .sensors import SensorModel
@@ -32,6 +34,12 @@ class Mahony(AbstractAttitudeEstimator):
 
     **Arguments:** ``sensors``; ``estimate_bias`` (default ``True``); ``k_P`` (default 1),
     ``k_I`` (default 0.3: the bias gain), ``k_i`` (weights, default 1 each).
+
+    **Raises:** [``GainConditionError``][ambient.GainConditionError] for ``k_P`` or a weight
+    ``k_i`` that is not a finite number ``> 0``, or ``k_I`` not ``>= 0`` (the filter's
+    convergence needs them); [``ShapeError``][ambient.ShapeError] for ``k_i`` without one
+    weight per direction sensor; [``ArgumentTypeError``][ambient.ArgumentTypeError] for a
+    gain that is no number (booleans included) or ``estimate_bias`` not a bool.
     """
 
     sensors: SensorModel
@@ -39,6 +47,28 @@ class Mahony(AbstractAttitudeEstimator):
     k_P: float = eqx.field(static=True, default=1.0)
     k_I: float = eqx.field(static=True, default=0.3)
     k_i: tuple[float, ...] | None = eqx.field(static=True, default=None)
+
+    def __check_init__(self):
+        check_bool("estimate_bias", self.estimate_bias)
+        gain = "a finite number > 0 (the filter converges for k_P > 0; default 1)"
+        positive_number("k_P", self.k_P, what=gain, error=GainConditionError)
+        bias_gain = "a finite number >= 0 (the bias gain; 0 learns no bias; default 0.3)"
+        positive_number("k_I", self.k_I, allow_zero=True, what=bias_gain, error=GainConditionError)
+        if self.k_i is None:
+            return
+        p = self.sensors.num_directions
+        if not isinstance(self.k_i, tuple | list):
+            raise ArgumentTypeError(
+                f"k_i must be a tuple of {p} weights, one per direction sensor, got "
+                f"{describe(self.k_i)}."
+            )
+        if len(self.k_i) != p:
+            raise ShapeError(
+                f"k_i must hold one weight per direction sensor ({p}), got {len(self.k_i)}: "
+                f"{self.k_i!r}."
+            )
+        for i, k in enumerate(self.k_i):
+            positive_number(f"k_i[{i}]", k, what="a finite weight > 0", error=GainConditionError)
 
     def init(self, R0_hat, P0) -> EstimatorState:
         return EstimatorState(R0_hat, jnp.zeros(3), jnp.zeros((0, 0)))

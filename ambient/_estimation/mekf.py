@@ -10,8 +10,15 @@ import jax
 import jax.numpy as jnp
 
 from .._linalg import spd_solve
+from .._validate import check_bool
 from ..manifolds import so3
-from .base import AbstractAttitudeEstimator, EstimatorState, direction_noise, joseph_update
+from .base import (
+    AbstractAttitudeEstimator,
+    EstimatorState,
+    check_measurement_noise,
+    direction_noise,
+    joseph_update,
+)
 from .sensors import SensorModel
 
 
@@ -29,10 +36,20 @@ class MEKF(AbstractAttitudeEstimator):
 
     **Arguments:** ``sensors``, the assumed [``SensorModel``][ambient.estimation.SensorModel];
     ``estimate_bias`` (default ``False``): add the gyro bias to the state.
+
+    **Raises:** [``ArgumentTypeError``][ambient.ArgumentTypeError] for ``estimate_bias`` not a
+    bool; [``CovarianceError``][ambient.CovarianceError] for sensors with a zero
+    ``direction_std`` (such as ``sensors.noiseless()``).
     """
 
     sensors: SensorModel
     estimate_bias: bool = eqx.field(static=True, default=False)
+
+    def __check_init__(self):
+        check_bool("estimate_bias", self.estimate_bias)
+        check_measurement_noise(
+            "MEKF", direction_noise(self.sensors), fix=" (e.g. MEKF(benchmark_sensors()))"
+        )
 
     @property
     def error_dim(self) -> int:

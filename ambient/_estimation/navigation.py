@@ -43,6 +43,7 @@ from .._errors import ArgumentTypeError, NonFiniteError, SampleRateError, ShapeE
 from .._linalg import spd_solve
 from .._simulation.solvers import RK4
 from .._validate import (
+    check_bool,
     check_finite,
     check_shape,
     describe,
@@ -53,7 +54,7 @@ from .._validate import (
 )
 from ..manifolds import so3
 from ..manifolds.so3_constraint import SO3Constraint, check_gain
-from .base import direction_noise, joseph_update
+from .base import check_measurement_noise, direction_noise, joseph_update
 from .ekf import correction_flow, tangent_basis
 from .process import AbstractProcess
 from .sensors import SensorModel, check_initial_estimate
@@ -89,7 +90,7 @@ class NavigationKinematics(AbstractProcess):
         check_finite("gravity", g)
         self.gravity = g
         self.k_e = check_gain(k_e)
-        self.estimate_bias = bool(estimate_bias)
+        self.estimate_bias = check_bool("estimate_bias", estimate_bias)
         self.state_dim, self.input_dim = (18 if estimate_bias else 15), 6
 
     @property
@@ -220,7 +221,9 @@ class NavigationEKF(eqx.Module):
 
     **Raises:** [``ArgumentTypeError``][ambient.ArgumentTypeError] for ``sensors`` of another
     kind; [``ArgumentError``][ambient.ArgumentError] for ``update_substeps`` not a positive
-    integer or ``k_e < 0``; [``ShapeError``][ambient.ShapeError] for ``gravity``.
+    integer or ``k_e < 0``; [``ShapeError``][ambient.ShapeError] for ``gravity``;
+    [``CovarianceError``][ambient.CovarianceError] for a zero ``position_std`` or
+    ``direction_std`` (such as ``sensors.noiseless()``).
     """
 
     sensors: NavigationSensors
@@ -241,9 +244,10 @@ class NavigationEKF(eqx.Module):
             raise ArgumentTypeError(
                 f"sensors must be an ambient.estimation.NavigationSensors, got {describe(sensors)}."
             )
+        check_measurement_noise("NavigationEKF", sensors.measurement_noise())
         self.sensors = sensors
         self.process = NavigationKinematics(gravity, k_e, estimate_bias)
-        self.estimate_bias = bool(estimate_bias)
+        self.estimate_bias = check_bool("estimate_bias", estimate_bias)
         self.update_substeps = positive_int("update_substeps", update_substeps)
 
     @property

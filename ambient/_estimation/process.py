@@ -18,7 +18,7 @@ import jax.numpy as jnp
 
 from .._core.layout import Component, StateLayout
 from .._core.system import AbstractSystem
-from .._validate import check_shape
+from .._validate import check_bool, check_shape
 from ..manifolds import so3
 from ..manifolds.so3_constraint import SO3Constraint, check_gain
 
@@ -69,7 +69,7 @@ class AttitudeKinematics(_SO3Part):
 
     def __init__(self, k_e: float = 1.0, estimate_bias: bool = False):
         self.k_e = check_gain(k_e)
-        self.estimate_bias = bool(estimate_bias)
+        self.estimate_bias = check_bool("estimate_bias", estimate_bias)
         self.state_dim, self.input_dim = (12 if estimate_bias else 9), 3
 
     @property
@@ -107,7 +107,7 @@ class AttitudeErrorSystem(_SO3Part):
     def __init__(self, references, k_e: float = 1.0, estimate_bias: bool = False):
         self.k_e = check_gain(k_e)
         self.references = jnp.asarray(references, dtype=jnp.float64)
-        self.estimate_bias = bool(estimate_bias)
+        self.estimate_bias = check_bool("estimate_bias", estimate_bias)
         self.state_dim = self.input_dim = 12 if estimate_bias else 9
 
     @property

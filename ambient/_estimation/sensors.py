@@ -14,8 +14,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._errors import ArgumentError, CovarianceError, NonFiniteError, SampleRateError, ShapeError
-from .._validate import check_finite, is_concrete, positive_number, shape_str
+from .._errors import (
+    ArgumentError,
+    ArgumentTypeError,
+    CovarianceError,
+    NonFiniteError,
+    SampleRateError,
+    ShapeError,
+)
+from .._validate import check_finite, describe, is_concrete, positive_number, shape_str
 from ..manifolds import so3
 
 BIAS_MODELS = ("zero", "constant", "random_walk")
@@ -58,6 +65,7 @@ class SensorModel(eqx.Module):
                 f"direction_std must have shape ({refs.shape[0]},), one per reference, got "
                 f"shape {shape_str(self.direction_std.shape)}."
             )
+        _check_direction_std(self.direction_std)
         if is_concrete(refs):
             refs = np.asarray(refs)
             check_finite("references", refs)
@@ -87,6 +95,25 @@ class SensorModel(eqx.Module):
             self.bias_std,
             0.0,
         )
+
+
+def _check_direction_std(std) -> None:
+    """Refuse a ``direction_std`` that is not real (booleans included), or holds NaN,
+    infinity or a negative entry (concrete values only: a traced one passes)."""
+    if std.dtype == jnp.bool_ or not (
+        jnp.issubdtype(std.dtype, jnp.floating) or jnp.issubdtype(std.dtype, jnp.integer)
+    ):
+        raise ArgumentTypeError(
+            f"direction_std must be real standard deviations, one per reference, got "
+            f"{describe(std)}."
+        )
+    if is_concrete(std):
+        s = np.asarray(std)
+        if not np.all(np.isfinite(s) & (s >= 0)):
+            raise ArgumentError(
+                f"direction_std must hold finite standard deviations >= 0 (one per reference, "
+                f"per axis and sample), got {s}."
+            )
 
 
 def benchmark_sensors(*, bias_std: float = 0.0) -> SensorModel:

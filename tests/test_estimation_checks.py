@@ -1,0 +1,110 @@
+"""What the estimators and their loops refuse at construction (issue 28, items 3 to 5):
+singular measurement noise, gains of the wrong sign, sensor noise that is no standard
+deviation, flags that are not booleans, loop parts that do not fit, seeds past int64 and
+durations that are not whole sample periods."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import ambient
+from ambient import estimation as est
+from ambient import quadrotor as q
+
+BENCH = est.benchmark_sensors()
+
+
+# -- item 3: the estimators refuse what they cannot run -----------------------------------------
+@pytest.mark.parametrize(
+    "build",
+    [
+        lambda: est.AmbientEKF(BENCH.noiseless()),
+        lambda: est.AmbientEKF(BENCH.noiseless(), estimate_bias=True),
+        lambda: est.MEKF(BENCH.noiseless()),
+        lambda: q.navigation_ekf(q.Quadrotor(), q.mocap_sensors().noiseless()),
+        lambda: q.navigation_ekf(q.Quadrotor(), q.mocap_sensors(position_std=0.0)),
+    ],
+    ids=["ekf", "ekf-bias", "mekf", "navigation", "navigation-no-position-noise"],
+)
+def test_filters_refuse_a_singular_measurement_covariance(build):
+    # Before: built, and the first update returned NaN (H P H^T + 0 is singular).
+    with pytest.raises(ambient.CovarianceError, match="singular"):
+        build()
+
+
+def test_filters_still_run_noiseless_data_on_a_noise_model():
+    sc = est.large_error_scenario(jax.random.PRNGKey(0), 0.0, noise=False, duration=0.05)
+    got = est.AmbientEKF(BENCH).run(sc.data, sc.R[0])
+    assert np.all(np.isfinite(np.asarray(got.R_hat)))
+
+
+@pytest.mark.parametrize(
+    "gains, error",
+    [
+        ({"k_P": -1.0}, ambient.GainConditionError),
+        ({"k_P": 0.0}, ambient.GainConditionError),
+        ({"k_P": float("nan")}, ambient.GainConditionError),
+        ({"k_P": float("inf")}, ambient.GainConditionError),
+        ({"k_P": True}, ambient.ArgumentTypeError),
+        ({"k_I": -0.3}, ambient.GainConditionError),
+        ({"k_I": float("nan")}, ambient.GainConditionError),
+        ({"k_I": False}, ambient.ArgumentTypeError),
+        ({"k_i": (1.0, -1.0)}, ambient.GainConditionError),
+        ({"k_i": (1.0, float("nan"))}, ambient.GainConditionError),
+        ({"k_i": (1.0, True)}, ambient.ArgumentTypeError),
+        ({"k_i": (1.0,)}, ambient.ShapeError),
+        ({"k_i": 2.0}, ambient.ArgumentTypeError),
+    ],
+)
+def test_mahony_refuses_bad_gains(gains, error):
+    name = next(iter(gains))
+    with pytest.raises(error, match=name):
+        est.Mahony(BENCH, **gains)
+
+
+def test_mahony_accepts_good_gains():
+    est.Mahony(BENCH, k_P=2, k_I=0.0, k_i=(1.0, 0.5))
+    est.Mahony(BENCH, estimate_bias=False)
+
+
+@pytest.mark.parametrize(
+    "std, error",
+    [
+        ([float("nan"), 0.3], ambient.ArgumentError),
+        ([0.4, float("inf")], ambient.ArgumentError),
+        ([-0.4, 0.3], ambient.ArgumentError),
+        ([True, True], ambient.ArgumentTypeError),
+    ],
+)
+def test_sensor_noise_is_finite_and_non_negative(std, error):
+    with pytest.raises(error, match="direction_std"):
+        est.SensorModel(BENCH.references, jnp.asarray(std), BENCH.gyro_std, BENCH.dt)
+
+
+def test_mocap_sensors_refuse_a_negative_magnetometer_std():
+    with pytest.raises(ambient.ArgumentError, match=r"direction_std.*-1"):
+        q.mocap_sensors(magnetometer_std=-1)
+    with pytest.raises(ambient.ArgumentTypeError, match="direction_std"):
+        q.mocap_sensors(magnetometer_std=True)
+
+
+@pytest.mark.parametrize(
+    "build",
+    [
+        lambda flag: est.AmbientEKF(BENCH, estimate_bias=flag),
+        lambda flag: est.MEKF(BENCH, estimate_bias=flag),
+        lambda flag: est.Mahony(BENCH, estimate_bias=flag),
+        lambda flag: est.AmbientObserver.from_design(BENCH, estimate_bias=flag),
+        lambda flag: est.design_observer(BENCH, estimate_bias=flag),
+        lambda flag: q.navigation_ekf(q.Quadrotor(), estimate_bias=flag),
+    ],
+    ids=["ekf", "mekf", "mahony", "observer", "design", "navigation"],
+)
+@pytest.mark.parametrize("flag", ["False", 0, 1.0])
+def test_boolean_options_take_booleans_only(build, flag):
+    # Before: bool("False") is True, so estimate_bias="False" estimated the bias.
+    with pytest.raises(ambient.ArgumentTypeError, match="estimate_bias"):
+        build(flag)
