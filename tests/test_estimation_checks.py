@@ -13,8 +13,13 @@ import pytest
 import ambient
 from ambient import estimation as est
 from ambient import quadrotor as q
+from ambient.experiments import lee_setup, stabilization_setup
 
 BENCH = est.benchmark_sensors()
+
+
+def _one_direction(s=BENCH):
+    return est.SensorModel(s.references[:1], s.direction_std[:1], s.gyro_std, s.dt)
 
 
 # -- item 3: the estimators refuse what they cannot run -----------------------------------------
@@ -108,3 +113,45 @@ def test_boolean_options_take_booleans_only(build, flag):
     # Before: bool("False") is True, so estimate_bias="False" estimated the bias.
     with pytest.raises(ambient.ArgumentTypeError, match="estimate_bias"):
         build(flag)
+
+
+# -- item 4: the parts of a loop are checked together -------------------------------------------
+@pytest.fixture(scope="module")
+def plants():
+    system, pd, _, _ = stabilization_setup()
+    plant, lee, _, _ = lee_setup(2)
+    return system, pd, plant, lee
+
+
+def test_output_feedback_refuses_an_estimator_for_other_directions(plants):
+    system, pd, _, _ = plants
+    for e in (est.AmbientEKF(_one_direction()), est.Mahony(_one_direction())):
+        with pytest.raises(ambient.ShapeError, match=r"\((AmbientEKF|Mahony)\).*loop's sensors"):
+            est.OutputFeedback(system, pd, e, BENCH)
+
+
+def test_output_feedback_refuses_a_controller_for_another_plant(plants):
+    system, _, _, lee = plants
+    with pytest.raises(ambient.ShapeError, match=r"LeeController.*RigidBody"):
+        est.OutputFeedback(system, lee, est.AmbientEKF(BENCH), BENCH)
+    with pytest.raises(ambient.ShapeError, match=r"LeeController.*RigidBody"):
+        est.OutputFeedback(system, lee, None, BENCH)
+
+
+def test_navigation_feedback_refuses_parts_that_do_not_fit(plants):
+    _, pd, plant, lee = plants
+    s = q.mocap_sensors()
+    with pytest.raises(ambient.ShapeError, match=r"PDStabilizer.*Quadrotor"):
+        est.NavigationFeedback(plant, pd, q.navigation_ekf(plant), s, plant.specific_force)
+    two = est.NavigationSensors(BENCH, 0.05, 0.01)
+    with pytest.raises(ambient.ShapeError, match=r"NavigationEKF.*2 direction.*loop's sensors"):
+        est.NavigationFeedback(plant, lee, q.navigation_ekf(plant, two), s, plant.specific_force)
+    with pytest.raises(ambient.ShapeError, match="specific_force"):
+        est.NavigationFeedback(plant, lee, None, s, lambda x, u: x[:2])
+
+
+def test_loops_that_fit_are_built(plants):
+    system, pd, plant, lee = plants
+    est.OutputFeedback(system, pd, est.Mahony(BENCH), BENCH)
+    s = q.mocap_sensors()
+    est.NavigationFeedback(plant, lee, q.navigation_ekf(plant), s, plant.specific_force)

@@ -34,8 +34,8 @@ from jax.flatten_util import ravel_pytree
 from .._core.controller import AbstractController, AbstractSampledController
 from .._core.layout import StateLayout
 from .._core.system import AbstractSystem
-from .._errors import ArgumentError, ArgumentTypeError, SampleRateError
-from .._validate import describe, positive_number
+from .._errors import ArgumentError, ArgumentTypeError, SampleRateError, ShapeError
+from .._validate import describe, positive_number, shape_str
 from ..manifolds import so3
 from .base import DEFAULT_P0_STD, AbstractAttitudeEstimator, EstimatorState
 from .navigation import NavigationEKF, NavigationSensors, NavigationState
@@ -85,6 +85,44 @@ def _check_same_period(estimator, sensors) -> None:
         )
 
 
+def _check_same_directions(assumed: SensorModel, sensors: SensorModel, estimator) -> None:
+    """Raise unless the estimator's direction sensors (``assumed``) are as many as the loop's."""
+    p, q = assumed.num_directions, sensors.num_directions
+    if p != q:
+        raise ShapeError(
+            f"the estimator ({type(estimator).__name__}) was built for {p} direction "
+            f"sensor(s) (references of shape {shape_str(assumed.references.shape)}) but the "
+            f"loop's sensors have {q} (references of shape "
+            f"{shape_str(sensors.references.shape)}); build the estimator on the same "
+            "direction sensors as the loop."
+        )
+
+
+def _abstract_call(fn, *args):
+    """The output shape of ``fn(*args)`` traced abstractly (``args`` shapes), or the error
+    that tracing it raised."""
+    try:
+        return jax.eval_shape(fn, *args).shape, None
+    except (TypeError, ValueError, IndexError) as e:
+        return None, e
+
+
+def _check_controller(system, controller) -> None:
+    """Raise unless ``controller`` takes the plant's state and returns its input."""
+    n, m = system.layout.size, int(system.input_dim)
+    x = jax.ShapeDtypeStruct((n,), jnp.float64)
+    t = jax.ShapeDtypeStruct((), jnp.float64)
+    shape, err = _abstract_call(controller, t, x, controller.init_state())
+    if shape != (m,):
+        got = f"fails on it ({err})" if err is not None else f"returns shape {shape_str(shape)}"
+        raise ShapeError(
+            f"the controller ({type(controller).__name__}) does not fit the plant "
+            f"({type(system).__name__}), whose input has shape ({m},): "
+            f"{system.layout.describe()} The controller {got}. Build the controller for "
+            "this plant."
+        )
+
+
 def _refuse_random_walk(bias: str, loop: str) -> None:
     if bias == "random_walk":
         raise ArgumentError(
@@ -120,7 +158,15 @@ def _check_parts(system, controller, estimator, sensors, rate, rotation, angular
                 f"rate = {rate!r} Hz but the sensors are sampled every {sensors.dt!r} s; "
                 f"build them with SensorModel(..., dt={1.0 / rate!r}) or drop rate=."
             )
+    _check_controller(system, controller)
     _check_same_period(estimator, sensors)
+    if estimator is not None:
+        if not isinstance(estimator.sensors, SensorModel):
+            raise ArgumentTypeError(
+                f"the estimator's sensors must be an ambient.estimation.SensorModel, got "
+                f"{describe(estimator.sensors)}."
+            )
+        _check_same_directions(estimator.sensors, sensors, estimator)
     _refuse_random_walk(sensors.bias, "output feedback")
 
 
@@ -224,7 +270,9 @@ class OutputFeedback(_EstimateLoop):
     when ``rate``, ``sensors.dt`` and the estimator's period differ;
     [``ArgumentError``][ambient.ArgumentError] for a random-walk bias or a negative
     ``initial_error_std``; [``CovarianceError``][ambient.CovarianceError] for a ``P0`` that
-    is not SPD.
+    is not SPD; [``ShapeError``][ambient.ShapeError] for a controller that
+    does not take the plant's state or return its input, or an estimator built for another
+    number of direction sensors (the message names both parts).
     """
 
     controller: AbstractController
@@ -344,8 +392,27 @@ def _check_navigation_parts(system, controller, estimator, sensors, specific_for
                 f"{layout.describe()} Name them with position=..., velocity=..., "
                 "rotation=..., angular_velocity=..."
             )
+    _check_controller(system, controller)
+    _check_specific_force(system, specific_force)
     _check_same_period(estimator, sensors)
+    if estimator is not None:
+        _check_same_directions(estimator.sensors.directions, sensors.directions, estimator)
     _refuse_random_walk(sensors.directions.bias, "navigation feedback")
+
+
+def _check_specific_force(system, specific_force) -> None:
+    """Raise unless ``specific_force(x, u)`` takes the plant's state and input and returns
+    shape ``(3,)``."""
+    n, m = system.layout.size, int(system.input_dim)
+    x, u = (jax.ShapeDtypeStruct((k,), jnp.float64) for k in (n, m))
+    shape, err = _abstract_call(specific_force, x, u)
+    if shape != (3,):
+        got = f"fails on them ({err})" if err is not None else f"returns shape {shape_str(shape)}"
+        raise ShapeError(
+            f"specific_force must take the plant's ({type(system).__name__}) state, shape "
+            f"({n},), and input, shape ({m},), and return the body-frame specific force, "
+            f"shape (3,), but it {got}."
+        )
 
 
 class NavigationFeedback(_EstimateLoop):
@@ -387,7 +454,10 @@ class NavigationFeedback(_EstimateLoop):
     argument or a layout without those components; [``SampleRateError``][ambient.SampleRateError]
     when the estimator's period is not the sensors'; [``ArgumentError``][ambient.ArgumentError]
     for a random-walk bias or a negative ``initial_error_scale``;
-    [``CovarianceError``][ambient.CovarianceError] for a ``P0`` that is not SPD.
+    [``CovarianceError``][ambient.CovarianceError] for a ``P0`` that is not SPD;
+    [``ShapeError``][ambient.ShapeError] for a controller or ``specific_force`` that does not
+    fit the plant's state and input, or a filter built for another number of direction
+    sensors.
     """
 
     controller: AbstractController
