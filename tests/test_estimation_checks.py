@@ -14,6 +14,7 @@ import ambient
 from ambient import estimation as est
 from ambient import quadrotor as q
 from ambient.experiments import lee_setup, stabilization_setup
+from ambient.experiments.estimation import run_batch
 
 BENCH = est.benchmark_sensors()
 
@@ -155,3 +156,41 @@ def test_loops_that_fit_are_built(plants):
     est.OutputFeedback(system, pd, est.Mahony(BENCH), BENCH)
     s = q.mocap_sensors()
     est.NavigationFeedback(plant, lee, q.navigation_ekf(plant), s, plant.specific_force)
+
+
+# -- item 5: seeds and counts -------------------------------------------------------------------
+def test_scenario_takes_an_int_seed_like_the_rest_of_the_library():
+    a = est.scenario(3, duration=0.05)
+    b = est.scenario(jax.random.PRNGKey(3), duration=0.05)
+    for x, y in zip(jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b), strict=True):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+
+
+@pytest.mark.parametrize(
+    "draw",
+    [
+        lambda seed: est.scenario(seed, duration=0.05),
+        lambda seed: est.OutputFeedback(*stabilization_setup()[:2], None, BENCH, key=seed),
+        lambda seed: est.OutputFeedback(*stabilization_setup()[:2], None, BENCH).with_key(seed),
+        lambda seed: run_batch(est.Mahony(BENCH), est.benchmark, 2, seed=seed),
+        lambda seed: ambient.so3.random(seed),
+    ],
+    ids=["scenario", "output-feedback", "with-key", "study", "so3"],
+)
+def test_seeds_follow_one_rule(draw):
+    with pytest.raises(ambient.ArgumentError, match="1180591620717411303424"):
+        draw(2**70)
+    with pytest.raises(ambient.ArgumentTypeError):
+        draw(True)
+
+
+@pytest.mark.parametrize("duration", [0.015, 1.005, 0.004])
+def test_a_duration_is_a_whole_number_of_samples(duration):
+    # Before: 0.015 s ran to 0.02 s unseen (and 0.004 s to 0.01 s).
+    with pytest.raises(ambient.ArgumentError, match=rf"duration = {duration}.*dt = 0.01"):
+        est.scenario(jax.random.PRNGKey(0), duration=duration)
+
+
+def test_whole_durations_keep_their_length():
+    for duration, steps in ((0.02, 2), (37 * 0.01, 37)):
+        assert est.scenario(jax.random.PRNGKey(0), duration=duration).data.num_steps == steps

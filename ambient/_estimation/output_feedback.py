@@ -35,7 +35,7 @@ from .._core.controller import AbstractController, AbstractSampledController
 from .._core.layout import StateLayout
 from .._core.system import AbstractSystem
 from .._errors import ArgumentError, ArgumentTypeError, SampleRateError, ShapeError
-from .._validate import describe, positive_number, shape_str
+from .._validate import describe, positive_number, random_key, shape_str
 from ..manifolds import so3
 from .base import DEFAULT_P0_STD, AbstractAttitudeEstimator, EstimatorState
 from .navigation import NavigationEKF, NavigationSensors, NavigationState
@@ -43,9 +43,9 @@ from .sensors import SensorModel, check_initial_estimate, direction_samples
 
 
 def _key_data(key) -> jax.Array:
-    if isinstance(key, int):
-        key = jax.random.PRNGKey(key)
-    key = jnp.asarray(key)
+    """``key`` (an int seed or a PRNG key, checked by ``random_key``) as key data: uint32,
+    shape ``(2,)``."""
+    key = random_key(key)
     if jnp.issubdtype(key.dtype, jax.dtypes.prng_key):
         key = jax.random.key_data(key)
     if key.shape != (2,) or key.dtype != jnp.uint32:
@@ -268,9 +268,9 @@ class OutputFeedback(_EstimateLoop):
     **Raises:** [``ArgumentTypeError``][ambient.ArgumentTypeError] for a wrong kind of
     argument or a layout without those components; [``SampleRateError``][ambient.SampleRateError]
     when ``rate``, ``sensors.dt`` and the estimator's period differ;
-    [``ArgumentError``][ambient.ArgumentError] for a random-walk bias or a negative
-    ``initial_error_std``; [``CovarianceError``][ambient.CovarianceError] for a ``P0`` that
-    is not SPD; [``ShapeError``][ambient.ShapeError] for a controller that
+    [``ArgumentError``][ambient.ArgumentError] for a random-walk bias, a negative
+    ``initial_error_std`` or a seed outside int64; [``CovarianceError``][ambient.CovarianceError]
+    for a ``P0`` that is not SPD; [``ShapeError``][ambient.ShapeError] for a controller that
     does not take the plant's state or return its input, or an estimator built for another
     number of direction sensors (the message names both parts).
     """
@@ -453,7 +453,7 @@ class NavigationFeedback(_EstimateLoop):
     **Raises:** [``ArgumentTypeError``][ambient.ArgumentTypeError] for a wrong kind of
     argument or a layout without those components; [``SampleRateError``][ambient.SampleRateError]
     when the estimator's period is not the sensors'; [``ArgumentError``][ambient.ArgumentError]
-    for a random-walk bias or a negative ``initial_error_scale``;
+    for a random-walk bias, a negative ``initial_error_scale`` or a seed outside int64;
     [``CovarianceError``][ambient.CovarianceError] for a ``P0`` that is not SPD;
     [``ShapeError``][ambient.ShapeError] for a controller or ``specific_force`` that does not
     fit the plant's state and input, or a filter built for another number of direction

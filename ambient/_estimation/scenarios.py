@@ -16,7 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._errors import ArgumentError
-from .._validate import positive_int, positive_number
+from .._validate import positive_number, random_key
 from ..manifolds import so3
 from .sensors import SensorData, SensorModel, benchmark_sensors, measure
 
@@ -89,13 +89,17 @@ def scenario(
     [``benchmark_sensors``][ambient.estimation.benchmark_sensors]) and an initial error drawn as
     ``initial`` says (see [``initial_estimate``][ambient.estimation.initial_estimate]).
 
-    Traceable in ``key`` (``jax.vmap(lambda k: scenario(k, ...))(keys)`` draws a batch);
-    ``duration``, ``initial`` and the rest are static.
+    Traceable in ``key`` (an int seed or a PRNG key; ``jax.vmap(lambda k: scenario(k, ...))(keys)``
+    draws a batch); ``duration``, ``initial`` and the rest are static.
+
+    **Raises:** [``ArgumentError``][ambient.ArgumentError] for a ``duration`` that is not a
+    positive whole number of sample periods ``sensors.dt``, or a seed outside int64;
+    [``ArgumentTypeError``][ambient.ArgumentTypeError] for a key that is neither.
     """
     sensors = benchmark_sensors() if sensors is None else sensors
-    positive_number("duration", duration)
+    key = random_key(key)
+    n = _num_samples(duration, sensors.dt)
     positive_number("P0_std", P0_std)
-    n = positive_int("duration / dt", int(round(duration / sensors.dt)))
     k_meas, k_init = jax.random.split(key)
     Omegas = benchmark_rates(n, sensors.dt)
     R0 = jnp.eye(3)
@@ -110,6 +114,20 @@ def scenario(
         initial_estimate(k_init, R0, initial, initial_error),
         (P0_std**2) * jnp.eye(3),
     )
+
+
+def _num_samples(duration, dt: float) -> int:
+    """The number of sample periods in ``duration``; refused unless it is whole (to 1e-9 of a
+    period): a run is ``N`` periods long, and rounding would change its length unseen."""
+    duration = positive_number("duration", duration)
+    steps = duration / dt
+    n = int(round(steps))
+    if n < 1 or abs(steps - n) > 1e-9 * max(1.0, steps):
+        raise ArgumentError(
+            f"duration = {duration!r} s is not a whole number of sample periods dt = {dt!r} s "
+            f"({steps:.6g} periods); use a multiple of dt, such as {max(n, 1) * dt!r}."
+        )
+    return n
 
 
 def benchmark(key, *, duration: float = 100.0) -> Scenario:

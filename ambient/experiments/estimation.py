@@ -35,7 +35,7 @@ from .._estimation.scenarios import DEG, Scenario, benchmark, bias_scenario, lar
 from .._estimation.sensors import SensorModel, benchmark_sensors, check_sensor_data
 from .._files import writing
 from .._linalg import polar3, spd_solve
-from .._validate import positive_int
+from .._validate import positive_int, random_key
 from ..manifolds import so3
 
 ESTIMATORS = ("ambient_observer", "ambient_ekf", "mekf", "mahony")
@@ -158,7 +158,7 @@ def run_batch(
     n = positive_int("n", n)
     # The largest chunk size <= chunk that divides n: every chunk has one shape.
     chunk = max(d for d in range(1, min(positive_int("chunk", chunk), n) + 1) if n % d == 0)
-    keys = jax.random.split(jax.random.PRNGKey(seed), n)
+    keys = jax.random.split(random_key(seed, "seed"), n)
 
     draw = _drawer(make_scenario)
     parts, ts = [], None
@@ -278,7 +278,7 @@ def ahrs_runs(
     """
     n = positive_int("n", n)
     workers = positive_int("workers", workers)
-    keys = jax.random.split(jax.random.PRNGKey(seed), n)
+    keys = jax.random.split(random_key(seed, "seed"), n)
     run = functools.partial(_ahrs_one, which)
     if workers == 1 or n == 1:
         outs = [run(sc) for sc in _numpy_runs(make_scenario, keys)]
@@ -394,7 +394,7 @@ def _estimator_entry(name, est, est_b, fns, sizes, seed: int, chunk: int, single
 
 def _ahrs_single_us(name: str, make_scenario, seed: int) -> float:
     """Microseconds per update of one ``ahrs`` run in this process (the seed's first run)."""
-    sc = next(_numpy_runs(make_scenario, jax.random.split(jax.random.PRNGKey(seed), 1)))
+    sc = next(_numpy_runs(make_scenario, jax.random.split(random_key(seed, "seed"), 1)))
     return 1e6 * _ahrs_one(name, sc)["seconds"] / (len(sc.ts) - 1)
 
 
@@ -465,7 +465,7 @@ def estimation_study(
     band = nees_band(n)
     summary: dict[str, Any] = {"n": n, "n_bias": sizes[1], "n_large": sizes[2], "seed": seed}
     summary.update(nees_band_95=band, converged_deg=CONVERGED_DEG)
-    single = benchmark(jax.random.PRNGKey(seed), duration=duration)
+    single = benchmark(random_key(seed, "seed"), duration=duration)
     fns = {
         "bench": functools.partial(benchmark, duration=duration),
         "bias": functools.partial(bias_scenario, duration=duration),

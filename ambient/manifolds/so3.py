@@ -32,7 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._errors import ArgumentError, NotOnManifoldError
-from .._validate import check_finite, check_shape, is_concrete, positive_number
+from .._validate import check_finite, check_shape, is_concrete, positive_number, random_key
 
 _BATCH_HINT = "Functions in ambient.so3 take one point; batch with jax.vmap."
 
@@ -320,8 +320,7 @@ def random(key) -> jax.Array:
     **Arguments:** ``key``: a ``jax.random`` key, or an ``int`` seed.
     **Returns:** shape ``(3, 3)``. For ``N`` draws, ``jax.vmap(so3.random)(jax.random.split(key, N))``.
     """
-    if isinstance(key, int | np.integer):
-        key = jax.random.PRNGKey(int(key))
+    key = random_key(key)  # an int seed too; booleans and seeds past int64 refused
     # A standard normal in R^4, normalised, is uniform on S^3, and S^3 -> SO(3) is Haar.
     q = jax.random.normal(key, (4,), dtype=jnp.float64)
     return from_quaternion_wxyz(q)

@@ -15,7 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._errors import ArgumentError, NotOnManifoldError
-from .._validate import check_finite, check_shape, is_concrete, positive_number
+from .._validate import check_finite, check_shape, is_concrete, positive_number, random_key
 
 _HINT = "Functions in ambient.sphere take one point; batch with jax.vmap."
 
@@ -58,8 +58,7 @@ def distance(q1, q2) -> jax.Array:
 
 def random(key) -> jax.Array:
     """A point drawn uniformly on S^2 from a ``jax.random`` key or an ``int`` seed."""
-    if isinstance(key, int | np.integer):
-        key = jax.random.PRNGKey(int(key))
+    key = random_key(key)  # an int seed too; booleans and seeds past int64 refused
     return project(jax.random.normal(key, (3,), dtype=jnp.float64))
 
 
