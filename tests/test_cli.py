@@ -112,3 +112,27 @@ def test_unwritable_output_is_a_one_line_error(tmp_path):
     assert "Traceback" not in r.stderr
     assert r.stderr.startswith("ambient: error:")
     assert len(r.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize(
+    "args, text",
+    [
+        (["reproduce", "stabilization", "--n", "-5"], "'stabilization' takes no --n"),
+        (["reproduce", "drift", "--n", "3"], "'drift' takes no --n"),
+        (["reproduce", "all", "--seed", "3"], "'stabilization' takes no --seed"),
+        (["reproduce", "estimation", "--n", "-5"], "--n must be a positive integer, got -5"),
+        (
+            ["reproduce", "estimation", "--seed", str(2**70)],
+            f"int seed in [-2^63, 2^63), got {2**70}",
+        ),
+        (["reproduce", "output-feedback", "--seed", str(-(2**64))], "--seed must be an int seed"),
+    ],
+)
+def test_options_an_experiment_does_not_take_are_refused_in_one_line(tmp_path, args, text):
+    # Before: --n was ignored (exit 0) and a seed past 64 bits ended in a traceback.
+    r = _run_cli(*args, "--out", str(tmp_path))
+    assert r.returncode == 1
+    assert r.stderr.startswith("ambient: error:") and text in r.stderr
+    assert "Traceback" not in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+    assert not any(tmp_path.iterdir())  # refused before anything ran

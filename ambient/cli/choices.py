@@ -11,3 +11,11 @@ EXPERIMENTS = (
     "output-feedback",
     "rotorpy",
 )
+
+#: The options of ``ambient reproduce`` that each experiment takes; the others are refused
+#: for it (an experiment that ignored ``--n`` would run at its own size unseen).
+OPTIONS = {
+    "quadrotor-montecarlo": ("n", "seed"),
+    "estimation": ("n", "seed"),
+    "output-feedback": ("n", "seed"),
+}

@@ -22,9 +22,11 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _reproduce(args) -> int:
-    from .reproduce import reproduce
+    from .reproduce import check_options, reproduce
 
     which = ["stabilization", "tracking"] if args.experiment == "all" else [args.experiment]
+    for name in which:  # every experiment's options checked before the first one runs
+        check_options(name, n=args.n, seed=args.seed)
     for name in which:
         for path in reproduce(name, args.out, n=args.n, seed=args.seed):
             print(f"wrote {path}")
@@ -64,7 +66,11 @@ def build_parser() -> argparse.ArgumentParser:
         "default 1000)",
     )
     rep.add_argument(
-        "--seed", type=int, default=0, help="seed of the initial states (quadrotor-montecarlo)"
+        "--seed",
+        type=int,
+        default=None,
+        help="seed of the initial states and noise (quadrotor-montecarlo, estimation, "
+        "output-feedback; default 0)",
     )
     rep.set_defaults(handler=_reproduce)
     _sweep_cli.add_parser(sub)

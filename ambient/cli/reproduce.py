@@ -14,10 +14,11 @@ from typing import Any
 
 import numpy as np
 
-from .._errors import UnknownKeyError
+from .._errors import ArgumentError, UnknownKeyError
 from .._files import make_directory, writing
 from .._simulation.simulate import simulate
 from .._simulation.trajectory import Trajectory
+from .._validate import positive_int, random_key
 from ..experiments.paper import (
     DRIFT_DT,
     DRIFT_TS,
@@ -31,7 +32,7 @@ from ..experiments.plots import (
     plot_quadrotor_case,
     plot_quadrotor_monte_carlo,
 )
-from .choices import EXPERIMENTS
+from .choices import EXPERIMENTS, OPTIONS
 
 CSV_COLUMNS = ("err_R", "err_Omega", "drift")
 
@@ -41,7 +42,28 @@ def _run(setup) -> Trajectory:
     return simulate(system, controller, x0, ts)
 
 
-def reproduce(which: str, out: str | Path, *, n: int | None = None, seed: int = 0) -> list[Path]:
+def check_options(which: str, *, n: int | None = None, seed: int | None = None) -> None:
+    """Raise unless experiment ``which`` takes each option given (not ``None``; see
+    ``OPTIONS``), ``n`` is a positive count and ``seed`` an int seed.
+
+    **Raises:** [``ArgumentError``][ambient.ArgumentError] naming the option and the
+    experiments that take it; [``ArgumentTypeError``][ambient.ArgumentTypeError]."""
+    for name, value in (("n", n), ("seed", seed)):
+        if value is not None and name not in OPTIONS.get(which, ()):
+            takers = ", ".join(k for k, v in OPTIONS.items() if name in v)
+            raise ArgumentError(
+                f"experiment {which!r} takes no --{name} (it would be ignored); drop it, or "
+                f"run one of the experiments that take it: {takers}."
+            )
+    if n is not None:
+        positive_int("--n", n)
+    if seed is not None:
+        random_key(seed, "--seed")
+
+
+def reproduce(
+    which: str, out: str | Path, *, n: int | None = None, seed: int | None = None
+) -> list[Path]:
     """Run one experiment (``"stabilization"``, ``"tracking"`` or ``"drift"``) and write
         ``out/<which>.png`` and ``out/<which>.csv``; ``"quadrotor"`` and
         ``"quadrotor-montecarlo"`` write the files listed in ``reproduce_quadrotor`` and
@@ -53,13 +75,16 @@ def reproduce(which: str, out: str | Path, *, n: int | None = None, seed: int = 
         ``output_feedback_quadrotor.csv``
         ([``run_quadrotor_output_feedback``][ambient.experiments.run_quadrotor_output_feedback],
         ``min(n, 200)`` noise seeds); ``"rotorpy"`` writes ``rotorpy.csv`` and ``rotorpy.png``
-    (``reproduce_rotorpy``). Returns the paths written."""
+    (``reproduce_rotorpy``). Returns the paths written. ``n`` and ``seed`` (default 0) are
+    refused for the experiments that do not take them (``check_options``)."""
     from .. import plot
 
     if which not in EXPERIMENTS:
         raise UnknownKeyError(
             f"Unknown experiment {which!r}; choose from {', '.join(EXPERIMENTS)}."
         )
+    check_options(which, n=n, seed=seed)
+    seed = 0 if seed is None else seed
     out = make_directory(out)
     if which == "quadrotor":
         return reproduce_quadrotor(out)
