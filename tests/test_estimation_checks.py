@@ -71,6 +71,24 @@ def test_mahony_refuses_bad_gains(gains, error):
         est.Mahony(BENCH, **gains)
 
 
+@pytest.mark.parametrize(
+    "gains, error",
+    [
+        ({"k_P": -1.0}, ambient.GainConditionError),
+        ({"k_P": float("nan")}, ambient.GainConditionError),
+        ({"k_I": -0.3}, ambient.GainConditionError),
+        ({"k_I": True}, ambient.ArgumentTypeError),
+        ({"bias": "False"}, ambient.ArgumentTypeError),
+    ],
+)
+def test_the_ahrs_mahony_wrapper_checks_its_gains_as_mahony_does(gains, error):
+    from ambient.interop.ahrs import ahrs_mahony
+
+    sc = est.benchmark(jax.random.PRNGKey(0), duration=0.05)
+    with pytest.raises(error, match=next(iter(gains))):
+        ahrs_mahony(sc.data, BENCH, sc.R0_hat, **gains)
+
+
 def test_mahony_accepts_good_gains():
     est.Mahony(BENCH, k_P=2, k_I=0.0, k_i=(1.0, 0.5))
     est.Mahony(BENCH, estimate_bias=False)

@@ -38,14 +38,14 @@ from typing import Any
 
 import numpy as np
 
-from .._errors import ShapeError
+from .._errors import GainConditionError, ShapeError
 from .._estimation.sensors import (
     SensorData,
     SensorModel,
     check_initial_estimate,
     check_sensor_data,
 )
-from .._validate import require
+from .._validate import check_bool, positive_number, require
 
 #: ``Rz(+90 deg)``: ambient's benchmark world (north ``+x``) to ``ahrs.Mahony``'s (north ``+y``).
 W_MAHONY = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
@@ -105,8 +105,16 @@ def ahrs_mahony(
     **Returns** then ``(R_hat, b_hat)``, shapes ``(N+1, 3, 3)`` and ``(N+1, 3)``.
 
     **Raises:** what [``AbstractAttitudeEstimator.run``][ambient.estimation.AbstractAttitudeEstimator.run]
-    raises for bad data or ``R0_hat``.
+    raises for bad data or ``R0_hat``; [``GainConditionError``][ambient.GainConditionError]
+    for ``k_P`` not a finite number ``> 0`` or ``k_I`` not ``>= 0``, as
+    [``Mahony``][ambient.estimation.Mahony]; [``ArgumentTypeError``][ambient.ArgumentTypeError]
+    for a boolean gain or ``bias`` not a bool.
     """
+    positive_number("k_P", k_P, what="a finite number > 0", error=GainConditionError)
+    positive_number(
+        "k_I", k_I, allow_zero=True, what="a finite number >= 0", error=GainConditionError
+    )
+    bias = check_bool("bias", bias)
     ahrs = _ahrs()
     gyro, ys, R0, _ = _inputs(data, sensors, R0_hat)
     gyr, acc, mag = _previous(gyro), -ys[:, 0], ys[:, 1]
@@ -143,7 +151,11 @@ def ahrs_ekf(data: SensorData, sensors: SensorModel, R0_hat, P0=None, *, covaria
     (``quaternion_jacobian`` at its estimate; the
     radial direction, which its normalisation removes, drops out). **Returns** then
     ``(R_hat, P_theta)``, shapes ``(N+1, 3, 3)`` each.
+
+    **Raises:** [``ArgumentTypeError``][ambient.ArgumentTypeError] for ``covariance`` not a
+    bool.
     """
+    covariance = check_bool("covariance", covariance)
     ahrs = _ahrs()
     gyro, ys, R0, P0 = _inputs(data, sensors, R0_hat, P0)
     P0 = np.deg2rad(10.0) ** 2 * np.eye(3) if P0 is None else np.asarray(P0)
