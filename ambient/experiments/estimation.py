@@ -176,7 +176,7 @@ def run_batch(
     return BatchStats(
         np.asarray(ts),
         np.sqrt(sums["sum_err2"] / n),
-        np.asarray(sums["sum_nees"] / n),
+        sums["sum_nees"] / n,
         np.sqrt(sums["sum_sigma2"] / n),
         per_run,
         parts[0]["example_err"],
