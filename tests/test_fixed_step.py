@@ -69,3 +69,21 @@ def test_the_fast_default_follows_the_documented_rule():
     assert not fixed_step.default_fast(0.01, 9_999, ts, False)
     assert fixed_step.default_fast(0.01, 1, ts, True)  # with multi-output fusion
     assert not fixed_step.default_fast(None, 10**6, ts, True)  # adaptive: never
+
+
+@pytest.mark.parametrize(
+    ("t0", "t1", "dt"),
+    [
+        (0.0, 1.0, 0.01),
+        (0.3, 2.3, 0.001),
+        (0.0, 0.3, 0.1),
+        (0.0, 1.0033, 0.01),
+        (0.7, 0.71, 0.003),
+    ],
+)
+def test_step_count_is_the_number_of_steps_diffrax_takes(t0, t1, dt):
+    sol = diffrax.diffeqsolve(
+        diffrax.ODETerm(lambda t, y, args: -y), ambient.RK4(), t0, t1, dt, jnp.ones(1),
+        stepsize_controller=diffrax.ConstantStepSize(), saveat=diffrax.SaveAt(t1=True),
+    )  # fmt: skip
+    assert fixed_step.step_count(t1 - t0, dt) == int(sol.stats["num_steps"])

@@ -39,6 +39,14 @@ GRID_RTOL = 1e-9
 _EXPLICIT = (RK4, diffrax.AbstractERK, diffrax.Euler)
 
 
+def step_count(span: float, dt: float) -> int:
+    """The number of fixed steps ``dt`` over ``span`` (concrete numbers), exactly as
+    ``diffrax.ConstantStepSize`` counts them: ``ceil(span / nextafter(dt, inf))``, so a span
+    that is a rounding error short of ``N dt`` takes ``N`` steps, not ``N + 1``. A sampled
+    loop's clock (``sampled.SampleClock``) takes at most as many."""
+    return int(np.ceil(float(span) / np.nextafter(float(dt), np.inf)))
+
+
 def grid(integrator, ts) -> int | None:
     """``k``, the number of steps in each save interval, when ``integrator`` (a solve core
     ``Integrator``) may run on this lean path over ``ts``; ``None`` otherwise (also when
@@ -66,7 +74,7 @@ def grid(integrator, ts) -> int | None:
     if not np.all(np.abs(gaps - k * dt) <= GRID_RTOL * k * dt):
         return None
     # diffrax's own step count (ConstantStepSize.init), so that the steps are its steps
-    if int(np.ceil((t[-1] - t[0]) / np.nextafter(dt, np.inf))) != k * (t.shape[0] - 1):
+    if step_count(t[-1] - t[0], dt) != k * (t.shape[0] - 1):
         return None
     return k
 
@@ -134,5 +142,5 @@ def default_fast(dt: float | None, n_trajectories: int, ts, fusion: bool) -> boo
     if dt is None:
         return False
     t = np.asarray(ts, dtype=np.float64)
-    steps = int(np.ceil((t[-1] - t[0]) / dt * (1 - 1e-12)))
+    steps = step_count(t[-1] - t[0], dt)
     return fusion or n_trajectories * steps >= FAST_FROM_TRAJECTORY_STEPS

@@ -5,7 +5,6 @@ validated once when it is built and taken by [``ambient.simulate``][],
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Mapping
 from typing import Any
 
@@ -23,6 +22,7 @@ from .._validate import (
     positive_number,
     shape_str,
 )
+from .fixed_step import step_count
 from .solve import Integrator
 from .solvers import RK4
 
@@ -158,7 +158,7 @@ class SolveOptions:
                 f"dt = {dt!r} is longer than the whole time span ts[-1] - ts[0] = {span:g}; "
                 "a fixed step must fit in it (take dt <= the span, or a finer one)."
             )
-        needed = math.ceil(span / dt * (1 - 1e-12))
+        needed = step_count(span, dt)
         if needed > self.max_steps:
             raise ArgumentError(
                 f"dt = {dt:g} over [{float(ts[0]):g}, {float(ts[-1]):g}] takes {needed} "

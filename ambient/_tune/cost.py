@@ -27,6 +27,7 @@ from .._core.controller import AbstractController
 from .._core.system import AbstractSystem
 from .._design.checks import weight_matrix
 from .._errors import ArgumentError, ShapeError
+from .._simulation.fixed_step import step_count
 from .._simulation.options import SolveOptions
 from .._simulation.simulate import check_modules
 from .._simulation.solve import Integrator, solve
@@ -230,9 +231,8 @@ class MonteCarloCost(eqx.Module):
         self.dt0 = jnp.asarray(opts.dt, dtype=jnp.float64)
         self.drift_bound = opts.drift_bound
         self.options = opts
-        span = float(ts[-1] - ts[0])
-        # Exactly the steps taken, plus slack for rounding.
-        self.max_steps = int(np.ceil(span / float(opts.dt) * (1 + 1e-9))) + len(ts) + 1
+        # The steps taken (diffrax's count), with the slack this budget has always had.
+        self.max_steps = step_count(float(ts[-1] - ts[0]), opts.dt) + len(ts) + 2
         self.control_weight = positive_number("control_weight", control_weight, allow_zero=True)
         if checkpoints is not None:
             checkpoints = min(positive_int("checkpoints", checkpoints), self.max_steps)

@@ -61,6 +61,7 @@ from .._batch.result import BatchResult
 from .._batch.sweep import simulate_batch
 from .._core.controller import AbstractController
 from .._errors import ArgumentError, UnknownKeyError
+from .._simulation.fixed_step import step_count
 from .._simulation.solvers import RK4
 from .._simulation.status import Status
 from .._validate import positive_int, positive_number, random_key
@@ -423,7 +424,7 @@ def monte_carlo_comparison(
     }
     bar = tqdm(total=len(scenarios) * len(controllers), unit="batch", desc="monte-carlo",
                disable=progress is False, delay=0.0 if progress else 3.0)  # fmt: skip
-    verify_steps = VERIFY_STEPS * int(np.ceil(float(t1) / dt)) if verify else None
+    verify_steps = VERIFY_STEPS * step_count(t1, dt) if verify else None
     run = functools.partial(
         _controller_batches, plants=plants, x0s=x0s, ts=ts, dt=dt, verify_steps=verify_steps,
         common=common, done=lambda: bar.update(1),
