@@ -22,6 +22,7 @@ from .._core.system import AbstractSystem
 from .._errors import ArgumentError, ArgumentTypeError, ShapeError
 from .._simulation.fixed_step import default_fast, on_grid
 from .._simulation.options import SolveOptions
+from .._simulation.sampled import check_sampling
 from .._simulation.scalarize import multi_output_fusion_enabled
 from .._simulation.stability import check_initial_states
 from .._validate import (
@@ -161,6 +162,8 @@ def plan_sweep(
     controllers, n_controllers = _one_or_many(controller, AbstractController, "controller")
     first_system = _first(systems, n_systems > 0)
     first_controller = _first(controllers, n_controllers > 0)
+    # Here, with the concrete options.dt: inside a chunk's compilation dt0 is traced.
+    check_sampling(first_controller, options.stepsize_controller, options.dt)
     states = _States(first_system, x0s)
     n = len(states)
     for name, count in (("system", n_systems), ("controller", n_controllers)):

@@ -16,12 +16,12 @@ from .._core.system import AbstractSystem
 from .._errors import ArgumentTypeError, SimulationError
 from .._validate import check_bool, describe
 from .options import SolveOptions
+from .sampled import check_sampling
 from .solve import Integrator, solve
 from .stability import check_initial_states
 from .trajectory import Trajectory
 
 
-@eqx.filter_jit
 def solve_closed_loop(
     system: AbstractSystem,
     controller: AbstractController,
@@ -44,8 +44,21 @@ def solve_closed_loop(
 
     **Returns:** ``(xs, zs, us, ok)``: shapes ``(T, n)``, ``(T, p)``, ``(T, m)``, and a boolean
     that is ``True`` when diffrax reported success and every saved value is finite. After a
-    failure diffrax fills the remaining rows with ``inf``.
+    failure diffrax fills the remaining rows with ``inf``. A sampled controller on a traced
+    ``dt0`` that does not divide its period gives ``ok`` ``False``.
+
+    **Raises:** [``ArgumentError``][ambient.ArgumentError] for a sampled controller without a
+    fixed step, or with a concrete ``dt0`` that does not divide its period.
     """
+    check_sampling(controller, stepsize_controller, dt0)  # while dt0 is still concrete
+    return _solve_closed_loop(
+        system, controller, x0, ts, solver, stepsize_controller, dt0, max_steps, adjoint
+    )
+
+
+@eqx.filter_jit
+def _solve_closed_loop(system, controller, x0, ts, solver, stepsize_controller, dt0,
+                       max_steps, adjoint):  # fmt: skip
     integrator = Integrator(solver, stepsize_controller, dt0, max_steps, adjoint)
     sol = solve(system, controller, x0, ts, integrator)
     return sol.xs, sol.zs, sol.us, sol.ok

@@ -20,7 +20,7 @@ from .._core.system import AbstractSystem
 from . import compile as _compile
 from . import fixed_step as _fixed_step
 from . import scalarize as _scalarize
-from .sampled import SampledSolver, check_sampling, snap_to_steps
+from .sampled import SampleClock, SampledSolver, check_sampling, clock_status, snap_to_steps
 from .status import MAX_STEPS, NON_FINITE, SUCCESS, solver_code
 
 
@@ -120,10 +120,11 @@ def integrate(system, controller, x0, ts, integrator: Integrator, scalarized: bo
     n = x0.shape[0]
     field = closed_loop_field(system, controller)
     z0 = controller.init_state()
-    solver = integrator.solver
+    solver, stepsize = integrator.solver, integrator.stepsize_controller
     if isinstance(controller, AbstractSampledController):  # sample ts[0] acts on the start
         z0 = controller.discrete_update(ts[0], x0, z0)
         solver = SampledSolver(solver, ts[0], n, controller.sample_period())
+        stepsize = SampleClock()  # steps of dt that start on every sample time
         save_ts = snap_to_steps(ts, integrator.dt0)
     else:
         save_ts = ts
@@ -140,7 +141,6 @@ def integrate(system, controller, x0, ts, integrator: Integrator, scalarized: bo
         nan = jnp.asarray(jnp.nan, dtype=ts.dtype)
         return _solution(controller, ts, stack(ys), n, jnp.asarray(SUCCESS), n_steps, nan)
     adjoint = integrator.adjoint
-    stepsize = integrator.stepsize_controller
     watched = isinstance(stepsize, diffrax.AbstractAdaptiveStepSizeController)
     if isinstance(stepsize, diffrax.AbstractAdaptiveStepSizeController):
         stepsize = NonFiniteWatch(stepsize)
@@ -160,6 +160,8 @@ def integrate(system, controller, x0, ts, integrator: Integrator, scalarized: bo
     )
     ys = stack(sol.ys)
     code = solver_code(sol.result)
+    if isinstance(solver, SampledSolver):  # a traced dt0 is checked here only
+        code = clock_status(code, solver.period, integrator.dt0)
     t_stalled = jnp.asarray(jnp.nan, dtype=ts.dtype)
     if watched:
         t_bad = sol.controller_state[1]

@@ -7,7 +7,8 @@ leaves the compiled computation (``names``).
 - ``diverged``: the solver stopped early for a reason other than the step limit, or the state
   left the bounds its system declares
   ([``state_margin``][ambient.AbstractSystem.state_margin] not positive: a vehicle 1 km off its
-  reference).
+  reference), or a sampled loop ran on a traced step that does not divide its period (a
+  concrete one is refused before the run).
 - ``non_finite``: the state (or the controller's output) became NaN or infinite.
 - ``max_steps``: the solver took ``max_steps`` steps before reaching ``ts[-1]``.
 - ``left_manifold``: the state stayed finite, but its manifold error rose more than

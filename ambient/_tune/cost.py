@@ -29,6 +29,7 @@ from .._design.checks import weight_matrix
 from .._errors import ArgumentError, ShapeError
 from .._simulation.fixed_step import step_count
 from .._simulation.options import SolveOptions
+from .._simulation.sampled import check_sampling
 from .._simulation.simulate import check_modules
 from .._simulation.solve import Integrator, solve
 from .._simulation.solvers import RK4
@@ -337,6 +338,8 @@ def _value_and_grad(cost: MonteCarloCost, modules):
 def _chunk_costs(cost: MonteCarloCost, system, controller):
     """Costs, status codes and failure times of every (padded) trajectory, each shape
     ``(n_chunks, chunk)``."""
+    # At trace time, with the concrete options.dt: the cost's dt0 is traced in the solve.
+    check_sampling(controller, diffrax.ConstantStepSize(), cost.options.dt)
     ell = cost.running_cost
     if ell is None:
         ell = QuadraticMetricCost(system, cost.control_weight)
