@@ -32,7 +32,7 @@ class Status(enum.StrEnum):
     | ``success`` | 0 | a run that did not fail (a single run, or a trajectory of a cost) |
     | ``converged`` | 1 | a batch row that did not fail and ended within the batch's threshold |
     | ``not_converged`` | 2 | a batch row that did not fail and ended above the threshold |
-    | ``diverged`` | 3 | the solver stopped early for a reason other than the step limit, or the state left the bounds its system declares ([``state_margin``][ambient.AbstractSystem.state_margin] not positive: a vehicle 1 km off its reference, or one that fell) |
+    | ``diverged`` | 3 | the solver stopped early for a reason other than the step limit, or the state left the bounds its system declares ([``state_margin``][ambient.AbstractSystem.state_margin] not positive: a vehicle 1 km off its reference, or one that fell), or a sampled loop ran on a traced step that does not divide its period (a concrete one is refused before the run) |
     | ``non_finite`` | 4 | the state (or the controller's output) became NaN or infinite |
     | ``max_steps`` | 5 | the solver took ``max_steps`` steps before reaching ``ts[-1]`` |
     | ``left_manifold`` | 6 | the state stayed finite, but its manifold error rose more than ``drift_tol`` above its initial value |
