@@ -200,7 +200,7 @@ def test_a_fixed_step_simulate_is_the_solve_core_bit_for_bit():
 
     opts = ambient.SolveOptions(solver=ambient.RK4(), dt=0.01)
     for x0 in (X0, rb.pack_state(np.diag([-1.0, -1.0, 1.0]), np.array([0.2, -0.1, 0.3]))):
-        raw = solve(BODY, PD, jnp.asarray(x0), jnp.asarray(TS), opts.integrator())
+        raw = solve(BODY, PD, jnp.asarray(x0), jnp.asarray(TS), opts.integrator(TS))
         traj = ambient.simulate(BODY, PD, x0, TS, solver=ambient.RK4(), dt=0.01)
         np.testing.assert_array_equal(traj.xs, np.asarray(raw.xs))
         np.testing.assert_array_equal(traj.us, np.asarray(raw.us))

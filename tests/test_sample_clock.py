@@ -56,6 +56,9 @@ class Ramp(ambient.AbstractSystem):
     def state_margin(self, x, x_ref):
         return jnp.inf
 
+    def prepare(self):
+        return self
+
 
 class Counter(ambient.AbstractSampledController):
     """``z = (samples so far, x_0 at the last sample)``; holds ``u = (-gain x_0(t_k), count)``,

@@ -131,7 +131,7 @@ def test_torque_free_needs_a_positive_definite_inertia():
 def test_non_rotation_x0_is_rejected_unless_tol_is_none():
     R = 1.05 * np.array(X0_STAB[:9]).reshape(3, 3)
     x0 = am.rigid_body.pack_state(R, X0_STAB[9:])
-    with pytest.raises(am.NotOnManifoldError, match=r"R is not a rotation .* tol=None"):
+    with pytest.raises(am.NotOnManifoldError, match=r"R is not a rotation .* manifold_tol=None"):
         am.simulate(SYS, PD, x0, TS)
     traj = am.simulate(SYS, PD, x0, TS, manifold_tol=None)
     drift = traj.metrics["drift"]

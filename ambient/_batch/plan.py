@@ -20,7 +20,7 @@ import numpy as np
 from .._core.controller import AbstractController
 from .._core.system import AbstractSystem
 from .._errors import ArgumentError, ArgumentTypeError, ShapeError
-from .._simulation.fixed_step import default_fast, on_grid
+from .._simulation.fixed_step import default_fast
 from .._simulation.options import SolveOptions
 from .._simulation.sampled import check_sampling
 from .._simulation.scalarize import multi_output_fusion_enabled
@@ -53,13 +53,25 @@ class Plan:
     systems: Any  # one system, or a stack with one row per trajectory (system_batched)
     controllers: Any
     states: _States
-    ts: jax.Array
     options: SolveOptions
-    threshold: float
-    converge_on: tuple[str, ...]
-    history: bool
     size: int
-    spec: BatchSpec
+    spec: BatchSpec  # the save times, threshold, metrics and history: kept there, once
+
+    @property
+    def ts(self) -> jax.Array:
+        return self.spec.ts
+
+    @property
+    def threshold(self) -> float:
+        return float(self.spec.threshold)
+
+    @property
+    def converge_on(self) -> tuple[str, ...]:
+        return self.spec.converge_on
+
+    @property
+    def history(self) -> bool:
+        return self.spec.history
 
     @property
     def n(self) -> int:
@@ -181,7 +193,7 @@ def plan_sweep(
         system=systems,
         controller=controllers,
         ts=ts,
-        integrator=on_grid(options.integrator(), ts),
+        integrator=options.integrator(ts),
         threshold=jnp.asarray(threshold, dtype=jnp.float64),
         drift_bound=options.drift_bound,
         converge_on=converge_on,
@@ -190,8 +202,7 @@ def plan_sweep(
         controller_batched=n_controllers > 0,
         fast=_use_fast(fast, options, n, ts),
     )
-    plan = Plan(systems, controllers, states, ts, options, threshold, converge_on, history,
-                size, spec)  # fmt: skip
+    plan = Plan(systems, controllers, states, options, size, spec)
     first = states.array if states.array is not None else states.rows(*plan.bounds(0), size)
     plan.check_rows(0, first)
     return plan

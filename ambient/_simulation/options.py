@@ -22,7 +22,7 @@ from .._validate import (
     positive_number,
     shape_str,
 )
-from .fixed_step import step_count
+from .fixed_step import on_grid, step_count
 from .solve import Integrator
 from .solvers import RK4
 
@@ -184,9 +184,13 @@ class SolveOptions:
         """``drift_tol`` as a traced array (``inf`` for ``None``)."""
         return jnp.asarray(np.inf if self.drift_tol is None else self.drift_tol, jnp.float64)
 
-    def integrator(self, adjoint: diffrax.AbstractAdjoint | None = None) -> Integrator:
-        """The diffrax part of these options, as the solve core takes it."""
-        return Integrator(self.solver, self.stepsize_controller, self.dt0, self.max_steps, adjoint)
+    def integrator(self, ts, adjoint: diffrax.AbstractAdjoint | None = None) -> Integrator:
+        """The diffrax part of these options over the save times ``ts`` (concrete, shape
+        ``(T,)``), as the solve core takes it: with a fixed step on the save grid, the lean
+        fixed-step path's steps per save (``fixed_step.on_grid``), decided here once."""
+        integrator = Integrator(self.solver, self.stepsize_controller, self.dt0, self.max_steps,
+                                adjoint)  # fmt: skip
+        return on_grid(integrator, ts)
 
     def to_json(self) -> dict:
         """The options as JSON values (for a sweep's manifest)."""

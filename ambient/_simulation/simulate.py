@@ -136,9 +136,9 @@ def simulate(
     throw = check_bool("throw", throw)
     opts = SolveOptions.collect(options, solve_options)
     ts = opts.check_span(ts)
-    x0 = system.check_state(x0, opts.manifold_tol)
+    x0 = system.check_state(x0, None)  # shape and finiteness; the manifold just below, once
     check_initial_states(system, False, x0[None], opts, name=lambda i: "x0", row=lambda i: system)
-    sol = solve(system, controller, x0, ts, opts.integrator())
+    sol = solve(system, controller, x0, ts, opts.integrator(ts))
     traj = Trajectory.from_arrays(
         system, controller, ts, sol.xs, sol.zs, sol.us, int(sol.code), n_steps=int(sol.n_steps),
         options=opts, x0=x0, t_stalled=float(sol.t_stalled),

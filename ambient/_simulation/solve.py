@@ -100,7 +100,6 @@ def solve(
     fixed step that divides its period.
     """
     check_sampling(controller, integrator.stepsize_controller, integrator.dt0)
-    integrator = _fixed_step.on_grid(integrator, ts)
     if scalarized and sample_period(controller) is None:
         try:
             return integrate(system, controller, x0, ts, integrator, True)

@@ -136,7 +136,7 @@ def check_initial_states(
         raise UnstableStepError(
             f"The fixed step dt = {opts.dt:g} is unstable for the constraint term at "
             f"{name(i)}: its modes normal to M decay at rate {rate[i]:.6g} (eigenvalue "
-            f"-{rate[i]:.6g} of -J_f^T S J_f; -2 k_e for an SO(3) constraint), and {solver} is "
+            f"-{rate[i]:.6g} of -J_f^T S J_f, set by the constraint gain {gain}), and {solver} is "
             f"stable on the negative real axis only for dt * rate <= {limit:.4g}, while "
             f"here dt * rate = {reach[i]:.4g}: the run would leave the manifold. Take "
             f"dt <= {limit / rate[i]:.4g}, a smaller constraint gain {gain}, or an adaptive "
