@@ -1,5 +1,6 @@
-"""The rooms of the house: generic code names no model, nothing imports in a circle, every model
-has one import path, and the contract's classes are abstract or final.
+"""The rooms of the house: generic code names no model and asks a model only what the contract
+declares, nothing imports in a circle or reaches the package root, every model has one import
+path, the contract's classes are abstract or final, and no private name crosses a module.
 
 The model-specific names are not listed by hand: they are read from the models themselves (the
 metrics they declare, the classes their packages export), so a new metric or model is covered.
@@ -106,6 +107,23 @@ def test_generic_modules_name_no_model(name):
             assert not MODEL_WORDS.search(text), f"{name}: the string {text!r} names a model"
 
 
+# _estimation's attitude filters still read R as x[:9] (issue 27, item 4): not yet held to it.
+PROBED = [n for n in GENERIC if not n.startswith("ambient._estimation")]
+
+
+@pytest.mark.parametrize("name", PROBED)
+def test_generic_code_never_probes_a_model(name):
+    # The contract is the only channel: no getattr/hasattr/isinstance on a system, and no
+    # rigid-body state sliced by hand.
+    for node in ast.walk(ast.parse(MODULES[name].read_text())):
+        if isinstance(node, ast.Call) and isinstance(node.func, ast.Name):
+            if node.func.id in ("getattr", "hasattr", "isinstance") and node.args:
+                arg = ast.unparse(node.args[0])
+                assert "system" not in arg, f"{name}: {ast.unparse(node)}"
+        if isinstance(node, ast.Subscript):
+            assert ast.unparse(node.slice) not in (":9", "9:"), f"{name}: {ast.unparse(node)}"
+
+
 # -- no import circle ---------------------------------------------------------------------
 def _absolute(node: ast.ImportFrom, package: str) -> str:
     """The absolute module a ``from ... import`` names, read from inside ``package``."""
@@ -174,11 +192,33 @@ def test_no_import_circle_at_import_time():
 
 def test_no_import_circle_anywhere_lazy_imports_included():
     # The namespaces (the root and the public model packages) re-export; an import of the
-    # root from inside is refused by test_structure, so they are the graph's sources only.
+    # root from inside is refused above, so they are the graph's sources only.
     namespaces = {"ambient", *(f"ambient.{m}" for m in MODELS), "ambient.experiments",
                   "ambient.__main__"}  # fmt: skip
     graph = {name: _imports(name, path, lazy=True) - namespaces for name, path in MODULES.items()}
     assert _cycles(graph) == []
+
+
+# The namespaces re-export; nothing else imports the package root, at import time or lazily.
+NAMESPACES = {"ambient", "ambient.rigid_body", "ambient.spherical_pendulum", "ambient.__main__"}
+
+
+def test_no_module_imports_the_package_root():
+    offenders = [
+        name
+        for name, path in MODULES.items()
+        if name not in NAMESPACES and "ambient" in _imports(name, path, lazy=False)
+    ]
+    assert offenders == []
+
+
+def test_lazy_imports_do_not_reach_the_root_either():
+    offenders = [
+        name
+        for name, path in MODULES.items()
+        if name not in NAMESPACES and "ambient" in _imports(name, path, lazy=True)
+    ]
+    assert offenders == []
 
 
 def test_the_circle_search_finds_a_circle():
