@@ -410,8 +410,9 @@ def monte_carlo_comparison(
     **Returns:** a [``MonteCarloComparison``][ambient.experiments.MonteCarloComparison].
     """
     n = positive_int("n", n)
+    save_points = positive_int("save_points", save_points, least=2)
     x0s = sample_initial_states(seed, n, rate_radius=rate_radius)
-    ts = np.linspace(0.0, float(t1), int(save_points))
+    ts = np.linspace(0.0, positive_number("t1", t1), save_points)
     plants = {scenario: _plants(scenario, n, seed) for scenario in scenarios}
     controllers = _check_controllers(controllers)  # before anything compiles
     chunk = max(1, -(-n // 2))

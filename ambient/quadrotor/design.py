@@ -31,7 +31,8 @@ from .._design.linearize import linearize
 from .._design.lqi import IntegralStateFeedback, lqi
 from .._design.lqr import lqr
 from .._design.tvlqr import tvlqr
-from .._validate import positive_number
+from .._errors import ArgumentTypeError
+from .._validate import positive_int, positive_number, time_span
 from .model import LAYOUT, Quadrotor, hover_state
 from .reference import FlatReference
 
@@ -253,10 +254,17 @@ def tracking_tvlqr(
     **Returns:** a [``TimeVaryingStateFeedback``][ambient.TimeVaryingStateFeedback].
 
     **Raises:** [``GainConditionError``][ambient.GainConditionError] when the frozen
-    linearization at ``t1`` has no stabilizing Riccati solution.
+    linearization at ``t1`` has no stabilizing Riccati solution;
+    [``ArgumentError``][ambient.ArgumentError] for a ``t_span`` that is not ``(t0, t1)`` with
+    ``t0 < t1`` or a ``check_points`` or ``num_points`` that is not an integer ``>= 2``;
+    [``ArgumentTypeError``][ambient.ArgumentTypeError] for a ``quadrotor`` or ``reference`` of
+    another kind.
     """
-    t0, t1 = (float(t) for t in t_span)
-    lin = reference.linearize(quadrotor, np.linspace(t0, t1, int(check_points)), tol=tol)
+    _check_model_and_reference(quadrotor, reference)
+    t0, t1 = time_span("t_span", t_span)
+    check_points = positive_int("check_points", check_points, least=2)
+    num_points = positive_int("num_points", num_points, least=2)  # before the slow linearization
+    lin = reference.linearize(quadrotor, np.linspace(t0, t1, check_points), tol=tol)
     Q0, R0 = default_weights(quadrotor)
     Q = weight_matrix("Q", Q0 if Q is None else Q, 18, definite=False)
     R = weight_matrix("R", R0 if R is None else R, 4, definite=True)
@@ -264,6 +272,19 @@ def tracking_tvlqr(
         lin, Q, R, (t0, t1), Q_final=_terminal_cost(lin.at(t1), Q, R), num_points=num_points
     )
     return TimeVaryingStateFeedback(reference.state, reference.u, gain)
+
+
+def _check_model_and_reference(quadrotor, reference) -> None:
+    if not isinstance(quadrotor, Quadrotor):
+        raise ArgumentTypeError(
+            f"quadrotor must be an ambient.quadrotor.Quadrotor, got {type(quadrotor).__name__}."
+        )
+    if not isinstance(reference, FlatReference):
+        raise ArgumentTypeError(
+            f"reference must be an ambient.quadrotor.FlatReference, got "
+            f"{type(reference).__name__}; build one from a position and a heading "
+            "(FlatReference(position, heading, quadrotor), or hover_reference(quadrotor))."
+        )
 
 
 def _terminal_cost(frozen: LinearSystem, Q, R) -> np.ndarray:
