@@ -15,6 +15,12 @@ def _one(v) -> str:
     return format_values(v)[1:-1]
 
 
+def _precise(v) -> str:
+    # 9 digits: a miss of 2e-4 on the pole -1 must not print as -1.
+    v = complex(v)
+    return f"{v.real:.9g}" if v.imag == 0 else f"{v.real:.9g}{v.imag:+.9g}j"
+
+
 def _as_poles(poles) -> np.ndarray:
     if poles is None or isinstance(poles, str | bytes | dict):
         raise ArgumentTypeError(f"poles must be an array of numbers, got {describe(poles)}.")
@@ -57,6 +63,40 @@ def _check_poles(poles: np.ndarray, rank_b: int) -> None:
         )
 
 
+#: Each pole ``p_i`` must be placed to ``RTOL |p_i| + FLOOR (1 + ||A_c||)``: relative to itself,
+#: so a slow pole is held to its own scale however fast the others are.
+RTOL = 1e-6
+#: For poles at or near zero, where a relative check means nothing: placed to ``1e-12`` of the
+#: system's own scale ``1 + ||A_c||`` (its open loop's, not the fast poles', which would let
+#: a slow pole go: ``1e-12 * 1e12`` is the pole -1 itself).
+FLOOR = 1e-12
+
+
+def _check_placed(got: np.ndarray, poles: np.ndarray, scale: float) -> None:
+    """Match each of the ``poles`` asked to its own eigenvalue among ``got``, the closed loop's
+    (SciPy's iteration can stop far from the request with only a warning) and refuse the gain
+    unless each is within its own tolerance (``scale``: ``||A_c||``). A tolerance of the
+    spectrum's scale alone, ``1e-6 (1 + max |p|)``, let through gains whose closed loop (in
+    float64: its eigenvalues by NumPy) put the pole asked at -1 at +8.9e5 when the fastest
+    was -1e12: the rounding of so large a gain moves the slow poles that far."""
+    import scipy.optimize
+
+    tol = RTOL * np.abs(poles) + FLOOR * (1.0 + scale)
+    ratio = np.abs(got[:, None] - poles[None, :]) / tol[None, :]  # (n, r): r <= n matched
+    rows, cols = scipy.optimize.linear_sum_assignment(ratio)
+    worst = int(np.argmax(ratio[rows, cols]))
+    if not ratio[rows, cols][worst] <= 1.0:
+        i, j = cols[worst], rows[worst]
+        raise PolePlacementError(
+            f"scipy.signal.place_poles did not place the pole {_one(poles[i])}: the closed "
+            f"loop has {_precise(got[j])} there, {abs(got[j] - poles[i]):.3g} away where "
+            f"{tol[i]:.3g} is allowed (eigenvalues {format_values(got)}). Its iteration "
+            "failed for this set, or the poles spread over so many decades that the gain's "
+            "rounding moves the slow ones: move the poles apart, pair them differently, or "
+            "bring the fastest closer to the slowest."
+        )
+
+
 def place(linear_system: LinearSystem, poles) -> np.ndarray:
     """A gain ``K`` (shape ``(m, n)``) placing the controllable eigenvalues of ``A - B K``.
 
@@ -72,7 +112,9 @@ def place(linear_system: LinearSystem, poles) -> np.ndarray:
     mode is not in the open left half-plane; [``ShapeError``][ambient.ShapeError] for the wrong
     number of poles; [``PolePlacementError``][ambient.PolePlacementError] (an
     [``ArgumentError``][ambient.ArgumentError]) for a non-finite pole, a complex pole without
-    its conjugate, or a pole repeated more than ``rank B`` times, naming the pole;
+    its conjugate, or a pole repeated more than ``rank B`` times, naming the pole, and for a
+    gain whose closed loop (its eigenvalues in float64) misses a pole ``p`` by more than
+    ``1e-6 |p|`` (plus ``1e-12 (1 + ||A_c||)``, for poles near zero);
     [``ArgumentTypeError``][ambient.ArgumentTypeError] for poles that are not numbers.
     """
     lin = linear_system_argument(linear_system)
@@ -88,22 +130,13 @@ def place(linear_system: LinearSystem, poles) -> np.ndarray:
             f"{np.round(lin.uncontrollable_modes(), 6).tolist()}); got shape {poles.shape}."
         )
     _check_poles(poles, int(np.linalg.matrix_rank(kd.B_c)))
-    import scipy.optimize
     import scipy.signal  # lazy: it costs ~1 s of every `import ambient`
 
     with warnings.catch_warnings():  # its non-convergence is checked below, with a message
         warnings.simplefilter("ignore", UserWarning)
         K_c = scipy.signal.place_poles(kd.A_c, kd.B_c, poles).gain_matrix
-    # SciPy's iteration can stop far from the request (with only a warning): compare the
-    # placed eigenvalues with the poles, matched one to one.
-    got = np.linalg.eigvals(kd.A_c - kd.B_c @ K_c)
-    dist = np.abs(got[:, None] - poles[None, :])
-    rows, cols = scipy.optimize.linear_sum_assignment(dist)
-    worst = int(np.argmax(dist[rows, cols]))
-    if not dist[rows, cols][worst] <= 1e-6 * (1.0 + np.max(np.abs(poles))):
-        raise PolePlacementError(
-            f"scipy.signal.place_poles did not place the pole {_one(poles[cols[worst]])}: the "
-            f"closed loop has {_one(got[rows[worst]])} there (eigenvalues {format_values(got)}). "
-            "Its iteration failed for this set; move the poles apart or pair them differently."
-        )
-    return K_c @ kd.Vc.T
+    K = K_c @ kd.Vc.T
+    # The gain returned, on the system given: eigenvalues of A - B K, not of A_c - B_c K_c
+    # (going back through Vc rounds too; the uncontrollable modes stay unmatched).
+    _check_placed(np.linalg.eigvals(lin.A - lin.B @ K), poles, np.linalg.norm(kd.A_c, 2))
+    return K
