@@ -354,3 +354,24 @@ def test_the_crazyflies_motor_lag_caps_the_designs_bandwidth_and_the_hummingbird
         else:
             assert free < cap
             np.testing.assert_array_equal(Rw, R0)
+
+
+class _FailingTrajectory:
+    # A rotorpy trajectory whose flat outputs turn NaN from t = 0.5 (a planner that failed).
+    def __init__(self, traj, key):
+        self.traj, self.key = traj, key
+
+    def update(self, t):
+        out = dict(self.traj.update(t))
+        if t >= 0.5:
+            out[self.key] = np.full_like(np.asarray(out[self.key], dtype=float), np.nan)
+        return out
+
+
+@pytest.mark.parametrize("key", ["x", "x_ddddot", "yaw"])
+def test_non_finite_flat_outputs_are_refused_by_name(hummingbird, key):
+    bad = _FailingTrajectory(hummingbird[1], key)
+    with pytest.raises(
+        ambient.NonFiniteError, match=rf"flat output '{key}' is not finite at t = 0.5"
+    ):
+        RP.reference_from_rotorpy(bad, Q.Quadrotor(), 1.0)

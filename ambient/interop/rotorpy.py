@@ -58,6 +58,7 @@ from .._core.controller import AbstractController, sample_period
 from .._errors import (
     ArgumentError,
     ArgumentTypeError,
+    NonFiniteError,
     ReferenceTrajectoryError,
     ShapeError,
 )
@@ -434,7 +435,9 @@ def sample_flat_outputs(trajectory, ts) -> dict[str, np.ndarray]:
     ``(N,)``, in ``rotorpy``'s frame.
 
     **Raises:** [``ArgumentTypeError``][ambient.ArgumentTypeError] for an object without
-    ``update``; [``ArgumentError``][ambient.ArgumentError] for flat outputs that lack a key."""
+    ``update``; [``ArgumentError``][ambient.ArgumentError] for flat outputs that lack a key;
+    [``NonFiniteError``][ambient.NonFiniteError] naming the output and the time of the first
+    NaN or infinity."""
     if not callable(getattr(trajectory, "update", None)):
         raise ArgumentTypeError(
             f"trajectory must be a rotorpy trajectory with update(t), got {type(trajectory).__name__}."
@@ -444,7 +447,17 @@ def sample_flat_outputs(trajectory, ts) -> dict[str, np.ndarray]:
     if missing:
         raise ArgumentError(f"the trajectory's flat outputs lack {missing}; got {list(outs[0])}.")
     keys = [*_FLAT_KEYS, *(["yaw_ddot"] if "yaw_ddot" in outs[0] else [])]
-    return {k: np.array([np.asarray(o[k], dtype=np.float64) for o in outs]) for k in keys}
+    flat = {k: np.array([np.asarray(o[k], dtype=np.float64) for o in outs]) for k in keys}
+    for k, v in flat.items():  # NaN passes the derivative check (it compares False)
+        bad = np.flatnonzero(~np.all(np.isfinite(v.reshape(len(v), -1)), axis=1))
+        if bad.size:
+            i = int(bad[0])
+            raise NonFiniteError(
+                f"the trajectory's flat output {k!r} is not finite at t = {float(ts[i]):.6g} s "
+                f"({v[i].tolist()!r}; {bad.size} of {len(v)} samples); a reference needs "
+                "finite flat outputs: fix the trajectory, or end t_final before it fails."
+            )
+    return flat
 
 
 #: How far (relative) a sampled derivative may be from the increment of the one below it
@@ -502,7 +515,8 @@ def reference_from_rotorpy(
     ``h = 0.01`` leaves 1e-5 in the snap and a torque reference that jumps.
 
     **Raises:** [``ArgumentError``][ambient.ArgumentError] for a bad ``t_final`` or ``dt``,
-    what [``sample_flat_outputs``][] raises, and
+    what [``sample_flat_outputs``][] raises ([``NonFiniteError``][ambient.NonFiniteError] for
+    NaN or infinite flat outputs, before they become a NaN reference), and
     [``ReferenceTrajectoryError``][ambient.ReferenceTrajectoryError] when the sampled
     derivatives disagree with each other ([``check_derivatives``][]).
     """
