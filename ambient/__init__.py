@@ -92,6 +92,7 @@ from ._errors import SweepVanishedError as SweepVanishedError
 from ._errors import SweepWriteError as SweepWriteError
 from ._errors import TuningError as TuningError
 from ._errors import UnknownKeyError as UnknownKeyError
+from ._errors import UnsafeCacheError as UnsafeCacheError
 from ._errors import UnstableStepError as UnstableStepError
 
 # simulation

@@ -69,6 +69,12 @@ class SweepFileError(AmbientError, ValueError):
     message names the file."""
 
 
+class UnsafeCacheError(ArgumentError):
+    """A compilation cache folder that someone else could write: group- or world-writable, or
+    owned by another user. JAX loads compiled machine code from it, so whoever writes there
+    runs code in the next process that uses it; the message names the folder and the fix."""
+
+
 class PolePlacementError(ArgumentError):
     """Poles that [``place``][ambient.place] cannot assign: a non-finite pole, a complex pole
     without its conjugate, or a pole repeated more often than ``rank(B)``; the message names

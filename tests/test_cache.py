@@ -7,6 +7,7 @@ from __future__ import annotations
 import importlib
 import json
 import os
+import stat
 import subprocess
 import sys
 from pathlib import Path
@@ -125,3 +126,57 @@ def test_the_program_turns_the_cache_on_unless_told_not_to(monkeypatch, capsys):
     monkeypatch.setattr(_cache, "enable_compilation_cache", refuse)
     cli_main._enable_cache()  # a warning, not a failure
     assert "compilation cache off" in capsys.readouterr().err
+
+
+# -- the cache is machine code: its folder must be private (issue 28.8) -----------------------
+
+
+@pytest.fixture
+def no_jax_config(monkeypatch):
+    # enable_compilation_cache turns the cache on for the whole process; record it instead.
+    calls: list[tuple] = []
+    monkeypatch.setattr(_cache.jax.config, "update", lambda *a: calls.append(a))
+    return calls
+
+
+def test_a_fresh_folder_is_created_owner_only(tmp_path, no_jax_config):
+    path = ambient.enable_compilation_cache(tmp_path / "a" / "cache")
+    assert path == tmp_path / "a" / "cache"
+    assert stat.S_IMODE(path.stat().st_mode) == 0o700
+    assert ("jax_compilation_cache_dir", str(path)) in no_jax_config
+
+
+@pytest.mark.parametrize("mode", [0o777, 0o770, 0o702])
+def test_a_folder_others_can_write_is_refused(tmp_path, no_jax_config, mode):
+    shared = tmp_path / "shared"
+    shared.mkdir()
+    shared.chmod(mode)
+    with pytest.raises(
+        ambient.UnsafeCacheError, match=rf"shared.*can be written by others.*{mode:04o}"
+    ):
+        ambient.enable_compilation_cache(shared)
+    assert no_jax_config == []
+    assert isinstance(ambient.UnsafeCacheError("x"), ambient.ArgumentError)
+
+
+@pytest.mark.skipif(os.name != "posix" or os.getuid() != 0, reason="chown needs root")
+def test_a_folder_owned_by_someone_else_is_refused(tmp_path, no_jax_config):
+    theirs = tmp_path / "theirs"
+    theirs.mkdir(mode=0o700)
+    os.chown(theirs, 12345, 12345)
+    with pytest.raises(ambient.UnsafeCacheError, match=r"theirs.*owned by uid 12345"):
+        ambient.enable_compilation_cache(theirs)
+    assert no_jax_config == []
+
+
+def test_the_program_warns_and_runs_uncached_in_a_world_writable_folder(
+    tmp_path, monkeypatch, capsys, no_jax_config
+):
+    shared = tmp_path / "xdg"
+    shared.mkdir()
+    shared.chmod(0o777)
+    monkeypatch.delenv(_cache.CACHE_SWITCH_VARIABLE, raising=False)
+    monkeypatch.setenv(_cache.CACHE_DIR_VARIABLE, str(shared))
+    cli_main._enable_cache()  # a warning, not a failure
+    assert "compilation cache off" in capsys.readouterr().err
+    assert no_jax_config == []

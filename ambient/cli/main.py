@@ -114,7 +114,9 @@ def _enable_cache() -> None:
         return
     try:
         enable_compilation_cache()
-    except AmbientError as e:  # an unwritable home must not stop the program: only slower
+    # An unwritable home, or a folder others can write (UnsafeCacheError), must not stop the
+    # program: it runs uncached, only slower, and says why.
+    except AmbientError as e:
         print(f"ambient: warning: compilation cache off: {e}", file=sys.stderr)
 
 
