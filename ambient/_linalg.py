@@ -6,7 +6,9 @@ pool. Inside a ``lax.scan`` under ``jax.vmap`` they were seen to wait on each ot
 (every worker asleep in ``ParallelBatchMap``): the estimators under load, and the quadrotor
 Monte-Carlo with one plant per trajectory, whose two chunks in flight each solved a batch of
 allocation and inertia matrices. The matrices here are at most ``6 x 6``, so a solve written
-out costs little more, batches as elementwise code does and calls no LAPACK.
+out costs little more, batches as elementwise code does and calls no LAPACK. The rigid body's
+Euler equations (a sweep over drawn inertias vmaps them over systems) and SO(3)'s projection
+solve their ``3 x 3`` systems by cofactors ([``solve3``][]).
 """
 
 from __future__ import annotations
@@ -62,6 +64,18 @@ def spd_solve(A, B) -> jax.Array:
         x[i] = (z[i] - acc) / L[i][i]
     X = jnp.stack(x)
     return X[:, 0] if vec else X
+
+
+def solve3(M, b) -> jax.Array:
+    """``M^-1 b`` for a ``3 x 3`` matrix ``M`` and ``b`` of shape ``(3,)``, by cofactors (Cramer's
+    rule): ``(c2 x c3, c3 x c1, c1 x c2) . b / det M`` with ``c_i`` the columns of ``M``. Cheaper
+    to compile than [``solve``][] (three cross products and four dots), read from ``M`` itself at
+    every call, so it batches over drawn ``M`` and never goes stale after ``eqx.tree_at``. For the
+    well-conditioned matrices it serves (inertias, ``tr(p) I - p`` near ``2 I``) it agrees with
+    LU to a few ulps times ``cond(M)``."""
+    c1, c2, c3 = M[:, 0], M[:, 1], M[:, 2]
+    r1, r2, r3 = jnp.cross(c2, c3), jnp.cross(c3, c1), jnp.cross(c1, c2)
+    return jnp.stack([jnp.dot(r1, b), jnp.dot(r2, b), jnp.dot(r3, b)]) / jnp.dot(c1, r1)
 
 
 def inverse_transpose3(M) -> jax.Array:

@@ -32,6 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._errors import ArgumentError, NotOnManifoldError
+from .._linalg import solve3
 from .._validate import check_finite, check_shape, is_concrete, positive_number
 
 _BATCH_HINT = "Functions in ambient.so3 take one point; batch with jax.vmap."
@@ -273,7 +274,7 @@ def _project_jvp(primals, tangents):
     q = _project(a)
     p = sym(q.T @ a)
     m = jnp.trace(p) * jnp.eye(3, dtype=a.dtype) - p
-    w = jnp.linalg.solve(m, 2.0 * vee(q.T @ da))
+    w = solve3(m, 2.0 * vee(q.T @ da))  # no batched LAPACK solve under vmap (_linalg.py)
     return q, q @ hat(w)
 
 

@@ -27,6 +27,7 @@ import numpy as np
 
 from .._core.controller import AbstractController, AbstractStaticController
 from .._errors import ArgumentTypeError, GainConditionError
+from .._linalg import solve3
 from .._validate import (
     check_hurwitz,
     check_symmetric_positive_definite,
@@ -337,4 +338,4 @@ class TorqueFree(AbstractRestController, AbstractStaticController):
 
     def control(self, t, x):
         _, Omega = unpack_state(x)
-        return jnp.linalg.solve(self.inertia, gyroscopic(self.inertia, Omega))
+        return solve3(self.inertia, gyroscopic(self.inertia, Omega))  # no LAPACK: _linalg.py

@@ -19,6 +19,7 @@ import numpy as np
 
 from .._core.layout import Component, StateLayout, safe_norm
 from .._core.system import AbstractSystem
+from .._linalg import solve3
 from .._validate import (
     check_shape,
     check_symmetric_positive_definite,
@@ -98,13 +99,17 @@ class AbstractRigidBody(AbstractSystem):
     def torque_free_input(self, x) -> jax.Array:
         """The input ``u`` that corresponds to zero torque: ``I^-1 (I Omega x Omega)``."""
         _, Omega = unpack_state(x)
-        return jnp.linalg.solve(self.inertia, gyroscopic(self.inertia, Omega))
+        return solve3(self.inertia, gyroscopic(self.inertia, Omega))
 
     def euler_vector_field(self, x, tau) -> jax.Array:
         """``(rigid:original)``, the unmodified Euler equations driven by torque ``tau``."""
         R, Omega = unpack_state(x)
         tau = check_shape("tau", tau, (3,))
-        dOmega = jnp.linalg.solve(self.inertia, gyroscopic(self.inertia, Omega) + tau)
+        # Cofactors, not jnp.linalg.solve: a sweep over drawn inertias vmaps this over systems,
+        # and XLA:CPU's batched LU can hang with two chunks in flight (_linalg.py). From the
+        # field itself at each call (not an inverse kept at construction), so eqx.tree_at and
+        # vmap over inertias see the inertia they set.
+        dOmega = solve3(self.inertia, gyroscopic(self.inertia, Omega) + tau)
         return pack_state(R @ so3.hat(Omega), dOmega)
 
 
