@@ -138,5 +138,5 @@ def place(linear_system: LinearSystem, poles) -> np.ndarray:
     K = K_c @ kd.Vc.T
     # The gain returned, on the system given: eigenvalues of A - B K, not of A_c - B_c K_c
     # (going back through Vc rounds too; the uncontrollable modes stay unmatched).
-    _check_placed(np.linalg.eigvals(lin.A - lin.B @ K), poles, np.linalg.norm(kd.A_c, 2))
+    _check_placed(np.linalg.eigvals(lin.A - lin.B @ K), poles, float(np.linalg.norm(kd.A_c, 2)))
     return K
