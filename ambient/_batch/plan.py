@@ -22,6 +22,7 @@ from .._core.system import AbstractSystem
 from .._errors import ArgumentError, ArgumentTypeError, ShapeError
 from .._simulation.fixed_step import default_fast, on_grid
 from .._simulation.options import SolveOptions
+from .._simulation.sampled import check_sampling
 from .._simulation.scalarize import multi_output_fusion_enabled
 from .._simulation.stability import check_initial_states
 from .._validate import (
@@ -36,9 +37,9 @@ from .._validate import (
 )
 from .chunk import BatchSpec, stack_modules
 from .executors import check_client
+from .fingerprint import digest, fingerprint
 from .result import BatchResult
 from .states import SampledStates
-from .store import digest, fingerprint
 
 #: A sweep holds at most this many chunks (raise ``chunk_size`` beyond).
 MAX_CHUNKS = 1_000_000
@@ -161,6 +162,8 @@ def plan_sweep(
     controllers, n_controllers = _one_or_many(controller, AbstractController, "controller")
     first_system = _first(systems, n_systems > 0)
     first_controller = _first(controllers, n_controllers > 0)
+    # Here, with the concrete options.dt: inside a chunk's compilation dt0 is traced.
+    check_sampling(first_controller, options.stepsize_controller, options.dt)
     states = _States(first_system, x0s)
     n = len(states)
     for name, count in (("system", n_systems), ("controller", n_controllers)):
