@@ -19,6 +19,7 @@ from scipy.optimize import linear_sum_assignment
 from scipy.spatial.transform import Rotation
 
 import ambient as am
+import ambient.experiments
 
 # -- NumPy versions of the paper's objects (written from the paper, not from ambient) -----
 
@@ -581,3 +582,38 @@ def test_pid_stabilizer_rejects_a_constant_input_disturbance():
     np.testing.assert_allclose(traj.zs[-1], np.asarray(d) / PID_GAINS["K_I"], atol=1e-3)
     assert traj.metrics["err_R"][-1] < 5e-3  # 1.4e-3, still decaying at rate 1
     assert traj.metrics["err_Omega"][-1] < 5e-3
+
+
+class _LogPD(am.AbstractStaticController):
+    """A user's own law, u = -K_P log(R0^T R) - K_D Omega, with so3.log's default tol."""
+
+    R0: jax.Array
+
+    def control(self, t, x):
+        R, Omega = am.rigid_body.unpack_state(x)
+        return -4.0 * am.so3.log(self.R0.T @ R) - 2.0 * Omega
+
+    def reference(self, t):
+        return am.rigid_body.pack_state(self.R0, jnp.zeros(3)), jnp.zeros(3)
+
+
+def test_a_log_pd_law_with_so3_log_s_default_tol_runs_fig_1_to_convergence():
+    # RK4's stages leave SO(3) by ~1e-5 here, past log's tol of 1e-6: traced, log answers at
+    # the nearest rotation (it gave NaN, and the run failed at t = 0.1, non_finite).
+    system, pd, x0, ts = am.experiments.stabilization_setup()
+    traj = am.simulate(system, _LogPD(pd.R0), x0, ts, solver=am.RK4(), dt=0.01)
+    assert traj.status == "success"
+    assert traj.metrics["err_R"][-1] < 1e-3 and traj.metrics["err_Omega"][-1] < 1e-3
+    # The same law on the exact rotation, in NumPy/SciPy (solve_ivp): the one trajectory.
+    R0 = np.asarray(pd.R0)
+
+    def rhs(t, y):
+        R, W = y[:9].reshape(3, 3), y[9:]
+        U, _, Vt = np.linalg.svd(R)  # the polar factor of R, as the traced log takes it
+        u = -4.0 * Rotation.from_matrix(R0.T @ (U @ Vt)).as_rotvec() - 2.0 * W
+        dR = R @ np.array([[0, -W[2], W[1]], [W[2], 0, -W[0]], [-W[1], W[0], 0]])
+        return np.r_[(dR - R @ (R.T @ R - np.eye(3))).ravel(), u]
+
+    ref = solve_ivp(rhs, (ts[0], ts[-1]), np.asarray(x0), t_eval=ts,
+                                    rtol=1e-10, atol=1e-12)  # fmt: skip
+    np.testing.assert_allclose(traj.xs, ref.y.T, atol=1e-6)

@@ -334,7 +334,9 @@ def test_angle_gradient_matches_finite_differences_where_smooth():
     grad_formula = jax.jit(jax.grad(formula))
     for theta in (0.8, 2.5, np.pi - 1e-3):
         r = scipy_exp(theta * AXIS) + 1e-2 * np.arange(9.0).reshape(3, 3) / 9
-        assert np.isnan(float(angle(r)))
+        # Traced, 1e-2 off SO(3): the angle of the nearest rotation (SciPy's polar factor).
+        nearest = Rotation.from_matrix(scipy.linalg.polar(r)[0]).magnitude()
+        assert_close(float(angle(r)), nearest, atol=1e-12)
         g = np.asarray(grad_formula(r))
         assert_close(g, central_jacobian(formula, r, 1e-7), atol=1e-6)
 
@@ -670,3 +672,29 @@ def test_from_axis_angle_matches_scipy_for_an_unnormalised_axis():
     axis, angle = np.array([1.0, 2.0, -0.5]), 2.1
     want = Rotation.from_rotvec(axis / np.linalg.norm(axis) * angle).as_matrix()
     np.testing.assert_allclose(so3.from_axis_angle(axis, angle), want, atol=1e-14)
+
+
+@pytest.mark.parametrize("off", [1e-5, 1e-3, 0.02])
+def test_traced_functions_answer_at_the_nearest_rotation_near_so3(off):
+    # Between tol and NEAR_TOL a traced matrix is answered at its polar factor (SciPy's), as
+    # an RK4 stage slightly off SO(3) needs; a concrete one still raises.
+    rng = np.random.default_rng(3)
+    r0 = scipy_exp(np.array([0.4, -1.1, 0.7]))
+    r = r0 + off * rng.normal(size=(3, 3))
+    q = scipy.linalg.polar(r)[0]
+    assert so3.distance_from_so3(r)[0] > 1e-6
+    assert_close(np.asarray(jax.jit(so3.log)(r)), Rotation.from_matrix(q).as_rotvec(), atol=1e-12)
+    assert_close(float(angle(r)), Rotation.from_matrix(q).magnitude(), atol=1e-12)
+    d = jax.jit(so3.geodesic_distance)(r0, r)
+    assert_close(float(d), (Rotation.from_matrix(r0).inv() * Rotation.from_matrix(q)).magnitude(),
+                 atol=1e-12)  # fmt: skip
+    assert np.all(np.isfinite(np.asarray(jax.jit(jax.jacfwd(so3.log))(r))))
+    with pytest.raises(NotOnManifoldError):
+        so3.log(r)
+
+
+def test_traced_functions_give_nan_beyond_near_tol():
+    r = scipy_exp(np.array([0.4, -1.1, 0.7])) * 1.5  # ||R^T R - I|| = 1.25 sqrt(3)
+    assert float(so3.distance_from_so3(r)[0]) > so3.NEAR_TOL
+    assert np.all(np.isnan(np.asarray(jax.jit(so3.log)(r))))
+    assert np.isnan(float(angle(r)))

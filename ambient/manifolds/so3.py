@@ -19,10 +19,14 @@ are differentiable, including at angle 0 and angle pi.
   accepted; a zero quaternion or axis names no rotation and is refused.
 - ``log``, ``as_quaternion_wxyz``, ``angle`` and ``geodesic_distance`` need rotations: a concrete
   argument with ``||R^T R - I|| > tol`` (default ``1e-6``) or ``det R <= 0`` raises
-  [``NotOnManifoldError``][ambient.NotOnManifoldError]; under ``jit``/``vmap`` (where no error can
-  be raised per element) the result is NaN instead, which simulations flag as ``non_finite``. They
-  used to return the formula's value there, e.g. ``log(2 I) = log(diag(1, 1, -1)) = 0``.
-  ``tol=None`` skips the check and computes the formula for any matrix.
+  [``NotOnManifoldError``][ambient.NotOnManifoldError]. Under ``jit``/``vmap`` (where no error can
+  be raised per element) a matrix within ``tol`` gets the formula's value, one farther but
+  within ``NEAR_TOL`` (0.25) of SO(3) with ``det > 0`` the value at its nearest rotation (the
+  polar factor), and anything else NaN, which simulations flag as ``non_finite``. A solver's
+  intermediate stages sit slightly off SO(3) however small ``tol`` is, and a controller that
+  calls ``log`` there gets the answer of the rotation it approximates; far off it, the formula
+  would mislead (``log(2 I) = log(diag(1, 1, -1)) = 0``). ``tol=None`` skips the check and
+  computes the formula for any matrix.
 """
 
 from __future__ import annotations
@@ -32,7 +36,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._errors import ArgumentError, NotOnManifoldError
-from .._linalg import solve3
+from .._linalg import polar3, solve3
 from .._validate import check_finite, check_shape, is_concrete, positive_number, random_key
 
 _BATCH_HINT = "Functions in ambient.so3 take one point; batch with jax.vmap."
@@ -43,6 +47,9 @@ _SMALL_ANGLE = 1e-3
 _NEAR_PI_COS = -0.9
 # How far from SO(3) log, angle, ... accept a matrix as a rotation.
 _ROTATION_TOL = 1e-6
+#: How far from SO(3) a traced matrix may be for log, angle, ... to answer at its nearest
+#: rotation (module docstring): within polar3's reach (six Newton steps converge from 0.5).
+NEAR_TOL = 0.25
 
 
 def _safe_norm(v):
@@ -148,24 +155,34 @@ def _require_rotation(fn: str, name: str, a, tol) -> jax.Array | None:
     return is_rotation(a, tol)
 
 
-def _nan_unless(ok, value):
-    return value if ok is None else jnp.where(ok, value, jnp.nan)
+def _near(fn: str, name: str, a, tol, formula) -> jax.Array:
+    """``formula(a)`` for a rotation ``a`` within ``tol`` (``None``: any matrix); a concrete
+    non-rotation raises; a traced one within ``NEAR_TOL`` gives ``formula`` at its nearest
+    rotation, anything else NaN."""
+    ok = _require_rotation(fn, name, a, tol)
+    if ok is None or is_concrete(a):
+        return formula(a) if ok is None else jnp.where(ok, formula(a), jnp.nan)
+    near = is_rotation(a, max(float(tol), NEAR_TOL))
+    # The safe argument keeps the discarded branch (and its gradient) finite.
+    nearest = polar3(jnp.where(near & ~ok, a, jnp.eye(3, dtype=a.dtype)))
+    value = jnp.where(ok, formula(a), formula(nearest))
+    return jnp.where(near, value, jnp.nan)
 
 
 def log(r, tol: float | None = _ROTATION_TOL) -> jax.Array:
     """Rotation vector of a rotation matrix, with angle in ``[0, pi]``.
 
     Inverse of [``exp``][ambient.so3.exp] for angles below pi. At angle exactly pi both ``w`` and
-    ``-w`` are valid; one of them is returned. No projection is done: a concrete ``r`` farther than
-    ``tol`` from SO(3) (or with ``det r <= 0``) raises, a traced one gives NaN (module docstring);
-    ``tol=None`` skips the check.
+    ``-w`` are valid; one of them is returned. A concrete ``r`` farther than ``tol`` from SO(3) (or
+    with ``det r <= 0``) raises; a traced one is answered at its nearest rotation within
+    ``NEAR_TOL``, else NaN (module docstring); ``tol=None`` skips the check.
 
     **Arguments:** ``r``, shape ``(3, 3)``. **Returns:** ``w``, shape ``(3,)``.
 
     **Raises:** [``NotOnManifoldError``][ambient.NotOnManifoldError] for a concrete non-rotation.
     """
     r = _mat3("r", r)
-    return _nan_unless(_require_rotation("log", "r", r, tol), _log(r))
+    return _near("log", "r", r, tol, _log)
 
 
 def _log(r):
@@ -199,10 +216,10 @@ def angle(r, tol: float | None = _ROTATION_TOL) -> jax.Array:
     """Rotation angle of ``r`` in ``[0, pi]`` (the geodesic distance from the identity).
 
     A concrete non-rotation (farther than ``tol``) raises
-    [``NotOnManifoldError``][ambient.NotOnManifoldError], a traced one gives NaN; ``tol=None``
-    gives ``atan2(|vee(r)|, (tr r - 1) / 2)`` for any matrix."""
+    [``NotOnManifoldError``][ambient.NotOnManifoldError], a traced one is answered as by
+    [``log``][ambient.so3.log]; ``tol=None`` gives ``atan2(|vee(r)|, (tr r - 1) / 2)`` for any matrix."""
     r = _mat3("r", r)
-    return _nan_unless(_require_rotation("angle", "r", r, tol), _angle(r))
+    return _near("angle", "r", r, tol, _angle)
 
 
 def _angle(r):
@@ -217,10 +234,8 @@ def geodesic_distance(r1, r2, tol: float | None = _ROTATION_TOL) -> jax.Array:
     computes the angle of ``r1^T r2`` by the formula for any matrices."""
     r1 = _mat3("r1", r1)
     r2 = _mat3("r2", r2)
-    ok1 = _require_rotation("geodesic_distance", "r1", r1, tol)
-    ok2 = _require_rotation("geodesic_distance", "r2", r2, tol)
-    d = _angle(r1.T @ r2)
-    return d if ok1 is None or ok2 is None else jnp.where(ok1 & ok2, d, jnp.nan)
+    return _near("geodesic_distance", "r1", r1, tol,
+                 lambda a: _near("geodesic_distance", "r2", r2, tol, lambda b: _angle(a.T @ b)))  # fmt: skip
 
 
 def frobenius_distance(r1, r2) -> jax.Array:
@@ -306,8 +321,8 @@ def from_quaternion_wxyz(q) -> jax.Array:
 def as_quaternion_wxyz(r, tol: float | None = _ROTATION_TOL) -> jax.Array:
     """Unit quaternion ``(w, x, y, z)`` with ``w >= 0`` of a rotation matrix, shape ``(4,)``.
 
-    A non-rotation is treated as by [``log``][ambient.so3.log] (raises if concrete, NaN if
-    traced)."""
+    A non-rotation is treated as by [``log``][ambient.so3.log] (raises if concrete; traced,
+    the nearest rotation's within ``NEAR_TOL``, else NaN)."""
     w = log(r, tol)
     t = _safe_norm(w)
     t_safe = jnp.where(t > 0, t, 1.0)
