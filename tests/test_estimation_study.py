@@ -13,8 +13,8 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from ambient import estimation as est
-from ambient.cli.reproduce import reproduce_estimation
 from ambient.experiments import estimation as study
+from ambient.experiments.writers import reproduce_estimation
 
 # Slow set (CI runs it too): the study end to end, compiling every estimator.
 pytestmark = pytest.mark.slow

@@ -314,8 +314,8 @@ def test_bad_input_is_refused_by_name(hummingbird):
 
 @pytest.mark.slow  # designs and flies four controllers (about a minute on 2 cores)
 def test_reproduce_rotorpy_writes_every_controller_row(tmp_path):
-    from ambient.cli.reproduce import reproduce_rotorpy
     from ambient.experiments.rotorpy import CONTROLLERS, CSV_HEADER
+    from ambient.experiments.writers import reproduce_rotorpy
 
     csv, png = reproduce_rotorpy(
         tmp_path, vehicles=("hummingbird",), trajectories=("circle",), t_final=2.0

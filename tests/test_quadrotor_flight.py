@@ -31,7 +31,7 @@ HEADER = "t,lee_err_x,lee_err_R,lee_thrust,ambient_err_x,ambient_err_R,ambient_t
 def out(tmp_path_factory):
     # What `ambient reproduce quadrotor` writes, less the rotor-limited pair (the tests below
     # fly those through run_case, which reuses the compiled closed loops).
-    from ambient.cli.reproduce import reproduce_quadrotor
+    from ambient.experiments.writers import reproduce_quadrotor
 
     path = tmp_path_factory.mktemp("quadrotor")
     reproduce_quadrotor(path, rotor_limits=False)
@@ -241,10 +241,12 @@ def test_monte_carlo_records_the_peak_rotor_thrust_of_each_trajectory():
 
 
 def test_default_reproduce_still_writes_only_the_paper_figures(monkeypatch, tmp_path):
-    import ambient.cli.reproduce as rep
-
     calls = []
-    monkeypatch.setattr(rep, "reproduce", lambda which, out, **kw: calls.append((which, kw)) or [])
+    monkeypatch.setattr(
+        ambient.experiments.Experiment,
+        "run",
+        lambda self, out, **kw: calls.append((self.name, kw)) or [],
+    )
     assert main(["reproduce", "--out", str(tmp_path)]) == 0
     assert [c[0] for c in calls] == ["stabilization", "tracking"]
     calls.clear()

@@ -12,8 +12,8 @@ import sys
 import warnings
 
 from .._errors import AmbientError, AmbientWarning
+from . import reproduce as _reproduce_cli
 from . import sweep as _sweep_cli
-from .choices import EXPERIMENTS
 
 
 class _Parser(argparse.ArgumentParser):
@@ -21,58 +21,10 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
-def _reproduce(args) -> int:
-    from .reproduce import check_options, reproduce
-
-    which = ["stabilization", "tracking"] if args.experiment == "all" else [args.experiment]
-    for name in which:  # every experiment's options checked before the first one runs
-        check_options(name, n=args.n, seed=args.seed)
-    for name in which:
-        for path in reproduce(name, args.out, n=args.n, seed=args.seed):
-            print(f"wrote {path}")
-    return 0
-
-
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="ambient", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    rep = sub.add_parser(
-        "reproduce",
-        help="regenerate the paper's figures (and the drift comparison)",
-        description="Regenerate Fig. 1 (stabilization) and Fig. 2 (tracking) of Chang (CDC "
-        "2017) as PNG and CSV files; 'drift' compares k_e = 1 with k_e = 0; 'quadrotor' flies "
-        "Lee 2010's two cases with Lee's controller and the ambient designs; "
-        "'quadrotor-montecarlo' compares them from uniform attitudes (heavy: minutes); "
-        "'estimation' runs the attitude-estimation study (heavy: tens of minutes at n = 1000); "
-        "'output-feedback' closes Fig. 1's PD law on the ambient EKF and observer, and Lee's "
-        "cases on the navigation EKF (heavy); "
-        "'rotorpy' flies rotorpy's vehicles with rotorpy's SE3Control and the ambient designs "
-        "(needs the rotorpy extra; minutes).",
-    )
-    rep.add_argument(
-        "experiment",
-        nargs="?",
-        default="all",
-        choices=["all", *EXPERIMENTS],
-        help="which figure (default: all = stabilization and tracking)",
-    )
-    rep.add_argument("--out", default="figures", help="output folder (default: figures)")
-    rep.add_argument(
-        "--n",
-        type=int,
-        default=None,
-        help="trajectories per controller and scenario (quadrotor-montecarlo, default 500; "
-        "output-feedback, default 1000) or runs per estimator and scenario (estimation, "
-        "default 1000)",
-    )
-    rep.add_argument(
-        "--seed",
-        type=int,
-        default=None,
-        help="seed of the initial states and noise (quadrotor-montecarlo, estimation, "
-        "output-feedback; default 0)",
-    )
-    rep.set_defaults(handler=_reproduce)
+    _reproduce_cli.add_parser(sub)
     _sweep_cli.add_parser(sub)
     return parser
 

@@ -1,4 +1,6 @@
-"""The experiments: what ``ambient reproduce`` runs, as plain functions over the public API.
+"""The experiments: what ``ambient reproduce`` runs, as plain functions over the public API,
+and [``EXPERIMENTS``][ambient.experiments.EXPERIMENTS], the registry ``ambient reproduce``
+loops over (each experiment's name, options and the files it writes).
 
 The paper's Fig. 1 and Fig. 2 and the drift comparison on the rigid body; Lee 2010's two
 quadrotor cases, flown by Lee's controller and by the ambient designs; the quadrotor
@@ -61,6 +63,9 @@ from .quadrotor_tuning import QuadrotorTuningStudy as QuadrotorTuningStudy
 from .quadrotor_tuning import TuningOutcome as TuningOutcome
 from .quadrotor_tuning import quadrotor_tuning_study as quadrotor_tuning_study
 from .quadrotor_tuning import tuned_against_untuned as tuned_against_untuned
+from .registry import EXPERIMENTS as EXPERIMENTS
+from .registry import Experiment as Experiment
+from .registry import experiment as experiment
 from .rotorpy import RotorpyRow as RotorpyRow
 from .rotorpy import rotorpy_designs as rotorpy_designs
 from .rotorpy import rotorpy_trajectory as rotorpy_trajectory
