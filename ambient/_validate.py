@@ -76,7 +76,7 @@ def as_real_array(name: str, x, *, hint: str = ""):
         raise ArgumentTypeError(f"{name} must be a real numeric array, got {describe(x)}.{extra}")
     try:
         arr = jnp.asarray(x)
-    except (TypeError, ValueError) as e:
+    except (TypeError, ValueError, OverflowError) as e:  # OverflowError: an int beyond int64
         raise ArgumentTypeError(
             f"{name} must be one real numeric array, got {describe(x)} ({e}).{extra}"
         ) from None
@@ -144,6 +144,21 @@ def positive_number(
     v = real_scalar(name, value, what=what)
     if not (np.isfinite(v) and (v >= 0 if allow_zero else v > 0)):
         raise error(f"{name} must be {what}, got {value!r}.")
+    return v
+
+
+def standard_deviation(name: str, value) -> float:
+    """``value`` as a finite float ``>= 0`` whose square (the variance a filter forms from it)
+    is finite too; [``ArgumentError``][ambient.ArgumentError] naming ``name`` otherwise
+    ([``ArgumentTypeError``][ambient.ArgumentTypeError] for a value that is no real number)."""
+    v = positive_number(name, value, allow_zero=True)
+    with np.errstate(over="ignore"):
+        overflows = not np.isfinite(np.square(v))
+    if overflows:
+        raise ArgumentError(
+            f"{name} must be a standard deviation >= 0 whose square (the variance) is finite "
+            f"in float64, got {value!r}; give it in the units the sensor reads."
+        )
     return v
 
 
