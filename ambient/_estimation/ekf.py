@@ -53,7 +53,7 @@ from .base import (
 )
 from .observer import rk4_step
 from .process import AttitudeKinematics
-from .sensors import SensorModel
+from .sensors import SensorModel, check_sensor_model
 
 
 def tangent_basis(R) -> jax.Array:
@@ -111,6 +111,7 @@ class AmbientEKF(AbstractAttitudeEstimator):
         estimate_bias: bool = False,
         update_substeps: int = 8,
     ):
+        check_sensor_model(sensors, "AmbientEKF")
         fix = " (e.g. AmbientEKF(benchmark_sensors()))"
         check_measurement_noise("AmbientEKF", direction_noise(sensors), fix=fix)
         self.sensors = sensors

@@ -10,7 +10,7 @@ from .._errors import ArgumentTypeError, GainConditionError, ShapeError
 from .._validate import check_bool, describe, positive_number
 from ..manifolds import so3
 from .base import AbstractAttitudeEstimator, EstimatorState
-from .sensors import SensorModel
+from .sensors import SensorModel, check_sensor_model
 
 
 def normalized(v):
@@ -49,6 +49,7 @@ class Mahony(AbstractAttitudeEstimator):
     k_i: tuple[float, ...] | None = eqx.field(static=True, default=None)
 
     def __check_init__(self):
+        check_sensor_model(self.sensors, "Mahony")
         check_bool("estimate_bias", self.estimate_bias)
         gain = "a finite number > 0 (the filter converges for k_P > 0; default 1)"
         positive_number("k_P", self.k_P, what=gain, error=GainConditionError)

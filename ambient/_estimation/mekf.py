@@ -19,7 +19,7 @@ from .base import (
     direction_noise,
     joseph_update,
 )
-from .sensors import SensorModel
+from .sensors import SensorModel, check_sensor_model
 
 
 class MEKF(AbstractAttitudeEstimator):
@@ -46,6 +46,7 @@ class MEKF(AbstractAttitudeEstimator):
     estimate_bias: bool = eqx.field(static=True, default=False)
 
     def __check_init__(self):
+        check_sensor_model(self.sensors, "MEKF")
         check_bool("estimate_bias", self.estimate_bias)
         check_measurement_noise(
             "MEKF", direction_noise(self.sensors), fix=" (e.g. MEKF(benchmark_sensors()))"

@@ -43,6 +43,7 @@ from .._errors import ArgumentTypeError, NonFiniteError, SampleRateError, ShapeE
 from .._linalg import spd_solve
 from .._simulation.solvers import RK4
 from .._validate import (
+    as_real_array,
     check_bool,
     check_finite,
     check_shape,
@@ -51,6 +52,7 @@ from .._validate import (
     positive_int,
     positive_number,
     shape_str,
+    standard_deviation,
 )
 from ..manifolds import so3
 from ..manifolds.so3_constraint import SO3Constraint, check_gain
@@ -86,7 +88,7 @@ class NavigationKinematics(AbstractProcess):
     input_dim: int = eqx.field(static=True)
 
     def __init__(self, gravity, k_e: float = 1.0, estimate_bias: bool = False):
-        g = check_shape("gravity", jnp.asarray(gravity, dtype=jnp.float64), (3,))
+        g = check_shape("gravity", gravity, (3,)).astype(jnp.float64)
         check_finite("gravity", g)
         self.gravity = g
         self.k_e = check_gain(k_e)
@@ -138,8 +140,8 @@ class NavigationSensors(eqx.Module):
                 f"directions must be an ambient.estimation.SensorModel, got "
                 f"{describe(self.directions)}."
             )
-        positive_number("accel_std", self.accel_std, allow_zero=True)
-        positive_number("position_std", self.position_std, allow_zero=True)
+        standard_deviation("accel_std", self.accel_std)
+        standard_deviation("position_std", self.position_std)
 
     @property
     def dt(self) -> float:
@@ -395,7 +397,14 @@ def check_navigation_data(data: NavigationData, sensors: NavigationSensors) -> N
     **Raises:** [``ShapeError``][ambient.ShapeError], [``SampleRateError``][ambient.SampleRateError],
     [``NonFiniteError``][ambient.NonFiniteError].
     """
-    w, y, q = data.imu, data.outputs, sensors.num_outputs
+    if not isinstance(data, NavigationData):
+        raise ArgumentTypeError(
+            f"data must be an ambient.estimation.NavigationData (imu, outputs, dt), got "
+            f"{describe(data)}."
+        )
+    w, y = as_real_array("IMU samples", data.imu), as_real_array("output samples", data.outputs)
+    positive_number("data.dt", data.dt)
+    q = sensors.num_outputs
     if w.ndim != 2 or w.shape[1] != 6:
         raise ShapeError(
             f"IMU samples must have shape (N+1, 6) (gyro, then specific force), got "

@@ -17,11 +17,11 @@ from .._design.lqr import lqr
 from .._design.place import place
 from .._errors import NotStabilizableError
 from .._simulation.solvers import RK4
-from .._validate import positive_number
+from .._validate import standard_deviation
 from ..manifolds import so3
 from .base import AbstractAttitudeEstimator, EstimatorState
 from .process import AttitudeErrorSystem, AttitudeKinematics
-from .sensors import SensorModel
+from .sensors import SensorModel, check_sensor_model
 
 #: The bias random walk the default design assumes when the sensors name none, rad/s/sqrt(s).
 DESIGN_BIAS_WALK = float(np.deg2rad(0.05))
@@ -78,6 +78,7 @@ def design_observer(
     ``k_e = 0``); [``GainConditionError``][ambient.GainConditionError] from
     [``ambient.lqr``][].
     """
+    check_sensor_model(sensors, "design_observer")
     err = AttitudeErrorSystem(sensors.references, k_e, estimate_bias)
     n = err.state_dim
     x0 = err.layout.pack(jnp.eye(3), *([jnp.zeros(3)] if estimate_bias else []))
@@ -106,7 +107,7 @@ def _noise_densities(sensors: SensorModel, n: int, estimate_bias: bool, bias_wal
     Q[:9, :9] = sensors.gyro_std**2 * sensors.dt * hats @ hats.T
     if estimate_bias:
         walk = sensors.bias_walk_std if bias_walk_std is None else bias_walk_std
-        walk = positive_number("bias_walk_std", walk, allow_zero=True) or DESIGN_BIAS_WALK
+        walk = standard_deviation("bias_walk_std", walk) or DESIGN_BIAS_WALK
         Q[9:, 9:] = walk**2 * np.eye(3)
     Rw = np.diag(np.repeat(np.asarray(sensors.direction_std) ** 2 * sensors.dt, 3))
     return Q, Rw

@@ -22,10 +22,57 @@ from .._errors import (
     SampleRateError,
     ShapeError,
 )
-from .._validate import check_finite, describe, is_concrete, positive_number, shape_str
+from .._validate import (
+    as_real_array,
+    check_finite,
+    describe,
+    is_concrete,
+    positive_number,
+    shape_str,
+    standard_deviation,
+)
 from ..manifolds import so3
 
 BIAS_MODELS = ("zero", "constant", "random_walk")
+
+
+def _array(name: str, x) -> jax.Array:
+    """``x`` as a JAX array of its own dtype (so a valid value is stored as given), or an
+    [``ArgumentTypeError``][ambient.ArgumentTypeError] naming ``name`` for a value that is no
+    real numeric array (``None``, a string, a ragged list, an int beyond int64)."""
+    if isinstance(x, jax.core.Tracer):
+        return x
+    try:
+        arr = jnp.asarray(x)
+    except (TypeError, ValueError, OverflowError):
+        arr = None
+    if arr is None or not (
+        jnp.issubdtype(arr.dtype, jnp.floating)
+        or jnp.issubdtype(arr.dtype, jnp.integer)
+        or arr.dtype == jnp.bool_
+    ):
+        raise ArgumentTypeError(f"{name} must be a real numeric array, got {describe(x)}.")
+    return arr
+
+
+def _references(x) -> jax.Array:
+    return _array("references", x)
+
+
+def _direction_std(x) -> jax.Array:
+    return _array("direction_std", x)
+
+
+def check_sensor_model(sensors, by: str) -> SensorModel:
+    """``sensors`` if it is a [``SensorModel``][ambient.estimation.SensorModel]; an
+    [``ArgumentTypeError``][ambient.ArgumentTypeError] naming ``by`` (what needs it)
+    otherwise."""
+    if not isinstance(sensors, SensorModel):
+        raise ArgumentTypeError(
+            f"{by} needs sensors that are an ambient.estimation.SensorModel (such as "
+            f"benchmark_sensors()), got {describe(sensors)}."
+        )
+    return sensors
 
 
 class SensorModel(eqx.Module):
@@ -45,8 +92,8 @@ class SensorModel(eqx.Module):
       rad/s/sqrt(s)).
     """
 
-    references: jax.Array = eqx.field(converter=jnp.asarray)
-    direction_std: jax.Array = eqx.field(converter=jnp.asarray)
+    references: jax.Array = eqx.field(converter=_references)
+    direction_std: jax.Array = eqx.field(converter=_direction_std)
     gyro_std: float = eqx.field(static=True)
     dt: float = eqx.field(static=True)
     bias: str = eqx.field(static=True, default="zero")
@@ -71,14 +118,14 @@ class SensorModel(eqx.Module):
             check_finite("references", refs)
             if np.any(np.linalg.norm(refs, axis=1) == 0):
                 raise ArgumentError(f"references must be non-zero directions, got {refs}.")
-        if self.bias not in BIAS_MODELS:
+        if not isinstance(self.bias, str) or self.bias not in BIAS_MODELS:
             raise ArgumentError(
                 f"bias must be one of {', '.join(BIAS_MODELS)}, got {self.bias!r}."
             )
         positive_number("dt", self.dt)
-        positive_number("gyro_std", self.gyro_std, allow_zero=True)
-        positive_number("bias_std", self.bias_std, allow_zero=True)
-        positive_number("bias_walk_std", self.bias_walk_std, allow_zero=True)
+        standard_deviation("gyro_std", self.gyro_std)
+        standard_deviation("bias_std", self.bias_std)
+        standard_deviation("bias_walk_std", self.bias_walk_std)
 
     @property
     def num_directions(self) -> int:
@@ -121,6 +168,7 @@ def benchmark_sensors(*, bias_std: float = 0.0) -> SensorModel:
     ``R^T g + 0.4 N(0, I)`` with ``g = (0, 0, -9.81)``, magnetometer ``R^T b + 0.3 N(0, I)``
     with ``b = (0.33, 0, -0.95)``; with ``bias_std > 0`` (rad/s), a constant gyro bias drawn per
     run."""
+    standard_deviation("bias_std", bias_std)
     return SensorModel(
         jnp.asarray(np.array([[0.0, 0.0, -9.81], [0.33, 0.0, -0.95]])),
         jnp.asarray(np.array([0.4, 0.3])),
@@ -156,7 +204,14 @@ def check_sensor_data(data: SensorData, sensors: SensorModel) -> SensorData:
     or a period other than ``sensors.dt``; [``ShapeError``][ambient.ShapeError];
     [``NonFiniteError``][ambient.NonFiniteError] for NaN or infinite samples.
     """
-    g, y = data.gyro, data.directions
+    if not isinstance(data, SensorData):
+        raise ArgumentTypeError(
+            f"data must be an ambient.estimation.SensorData (gyro, directions, dt), got "
+            f"{describe(data)}."
+        )
+    g = as_real_array("gyro samples", data.gyro)
+    y = as_real_array("direction samples", data.directions)
+    positive_number("data.dt", data.dt)
     p = sensors.num_directions
     if g.ndim != 2 or g.shape[1] != 3:
         raise ShapeError(f"gyro samples must have shape (N+1, 3), got {shape_str(g.shape)}.")
@@ -195,10 +250,10 @@ def check_initial_estimate(R0, P0=None, *, dim: int = 3) -> tuple[jax.Array, jax
     **Raises:** [``NotOnManifoldError``][ambient.NotOnManifoldError],
     [``CovarianceError``][ambient.CovarianceError], [``ShapeError``][ambient.ShapeError].
     """
-    R0 = so3.check(jnp.asarray(R0, dtype=jnp.float64), 1e-6, name="R0_hat")
+    R0 = so3.check(as_real_array("R0_hat", R0).astype(jnp.float64), 1e-6, name="R0_hat")
     if P0 is None:
         return R0, None
-    P = np.asarray(P0, dtype=np.float64)
+    P = np.asarray(as_real_array("P0", P0), dtype=np.float64)
     if P.shape != (dim, dim):
         raise ShapeError(f"P0 must have shape ({dim}, {dim}), got {shape_str(P.shape)}.")
     if not np.all(np.isfinite(P)):
