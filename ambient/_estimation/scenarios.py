@@ -16,11 +16,22 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._errors import ArgumentError
-from .._validate import positive_number, random_key
+from .._validate import (
+    check_bool,
+    check_shape,
+    finite_number,
+    positive_int,
+    positive_number,
+    random_key,
+    standard_deviation,
+)
 from ..manifolds import so3
-from .sensors import SensorData, SensorModel, benchmark_sensors, measure
+from .sensors import SensorData, SensorModel, benchmark_sensors, check_sensor_model, measure
 
 DEG = float(np.pi / 180.0)
+INITIAL_MODES = ("gaussian", "angle", "haar")
+#: The most sample periods a run may hold (the scan's length, an int32 sample index).
+MAX_STEPS = 2**31 - 2
 
 
 class Scenario(eqx.Module):
@@ -44,7 +55,17 @@ class Scenario(eqx.Module):
 
 def benchmark_rates(num_steps: int, dt: float) -> jax.Array:
     """The benchmark's body rates: ``0`` before ``t = 2 s``, ``(0, 0, 10 deg/s)`` after;
-    shape ``(num_steps + 1, 3)``."""
+    shape ``(num_steps + 1, 3)``.
+
+    **Raises:** [``ArgumentError``][ambient.ArgumentError] for ``num_steps`` not an integer in
+    ``[0, MAX_STEPS]`` or ``dt`` not a positive number."""
+    positive_int("num_steps", num_steps, least=0)
+    positive_number("dt", dt)
+    if num_steps > MAX_STEPS:
+        raise ArgumentError(
+            f"num_steps = {num_steps!r} is more than the {MAX_STEPS} sample periods a run can "
+            "hold; shorten the run."
+        )
     ts = dt * np.arange(num_steps + 1)
     w = np.zeros((num_steps + 1, 3))
     w[ts >= 2.0 - 1e-9, 2] = 10.0 * DEG
@@ -65,15 +86,23 @@ def propagate_truth(R0, Omegas, dt: float) -> jax.Array:
 def initial_estimate(key, R0, mode: str, value: float) -> jax.Array:
     """``R0 exp(w)`` with ``w = value * N(0, I)`` (``mode="gaussian"``, ``value`` in rad),
     ``w = value * u`` for a uniform unit axis ``u`` (``mode="angle"``), or a Haar-uniform
-    rotation (``mode="haar"``)."""
+    rotation (``mode="haar"``).
+
+    **Raises:** [``ArgumentError``][ambient.ArgumentError] for another ``mode``;
+    [``ArgumentTypeError``][ambient.ArgumentTypeError] for a ``key`` that is no PRNG key;
+    [``ShapeError``][ambient.ShapeError] for ``R0`` not ``(3, 3)`` or ``value`` not a scalar.
+    """
+    if not isinstance(mode, str) or mode not in INITIAL_MODES:
+        raise ArgumentError(f"mode must be 'gaussian', 'angle' or 'haar', got {mode!r}.")
+    key = random_key(key)
+    check_shape("R0", R0, (3, 3))
+    check_shape("value", value, ())
     if mode == "gaussian":
         return R0 @ so3.exp(value * jax.random.normal(key, (3,)))
     if mode == "angle":
         u = jax.random.normal(key, (3,))
         return R0 @ so3.exp(value * u / jnp.linalg.norm(u))
-    if mode == "haar":
-        return so3.random(key)
-    raise ArgumentError(f"mode must be 'gaussian', 'angle' or 'haar', got {mode!r}.")
+    return so3.random(key)  # "haar"
 
 
 def scenario(
@@ -93,13 +122,19 @@ def scenario(
     draws a batch); ``duration``, ``initial`` and the rest are static.
 
     **Raises:** [``ArgumentError``][ambient.ArgumentError] for a ``duration`` that is not a
-    positive whole number of sample periods ``sensors.dt``, or a seed outside int64;
-    [``ArgumentTypeError``][ambient.ArgumentTypeError] for a key that is neither.
+    positive whole number of sample periods ``sensors.dt``, another ``initial``, a non-finite
+    ``initial_error``, a ``P0_std`` that is not positive, or a seed outside int64;
+    [``ArgumentTypeError``][ambient.ArgumentTypeError] for a key that is neither, or
+    ``sensors`` not a ``SensorModel``.
     """
-    sensors = benchmark_sensors() if sensors is None else sensors
+    sensors = benchmark_sensors() if sensors is None else check_sensor_model(sensors, "scenario")
     key = random_key(key)
     n = _num_samples(duration, sensors.dt)
+    if not isinstance(initial, str) or initial not in INITIAL_MODES:
+        raise ArgumentError(f"initial must be 'gaussian', 'angle' or 'haar', got {initial!r}.")
+    finite_number("initial_error", initial_error)
     positive_number("P0_std", P0_std)
+    standard_deviation("P0_std", P0_std)
     k_meas, k_init = jax.random.split(key)
     Omegas = benchmark_rates(n, sensors.dt)
     R0 = jnp.eye(3)
@@ -122,6 +157,11 @@ def _num_samples(duration, dt: float) -> int:
     duration = positive_number("duration", duration)
     steps = duration / dt
     n = int(round(steps))
+    if n > MAX_STEPS:
+        raise ArgumentError(
+            f"duration = {duration!r} s is {steps:.6g} sample periods dt = {dt!r} s, more than "
+            f"the {MAX_STEPS} a run can hold; shorten it."
+        )
     if n < 1 or abs(steps - n) > 1e-9 * max(1.0, steps):
         raise ArgumentError(
             f"duration = {duration!r} s is not a whole number of sample periods dt = {dt!r} s "
@@ -145,6 +185,9 @@ def large_error_scenario(
 ) -> Scenario:
     """The benchmark trajectory from an initial error of ``angle_deg`` degrees about a uniform
     axis (``None``: a Haar-uniform initial estimate), with or without sensor noise."""
+    check_bool("noise", noise)
+    if angle_deg is not None:
+        finite_number("angle_deg", angle_deg)
     sensors = benchmark_sensors()
     sensors = sensors if noise else sensors.noiseless()
     if angle_deg is None:
