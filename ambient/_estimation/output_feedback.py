@@ -145,7 +145,11 @@ def _check_parts(system, controller, estimator, sensors, rate, rotation, angular
         )
     layout = system.layout
     for name, size in ((rotation, 9), (angular_velocity, 3)):
-        if name not in layout.names or layout.component(name).size != size:
+        if (
+            not isinstance(name, str)
+            or name not in layout.names
+            or layout.component(name).size != size
+        ):
             raise ArgumentTypeError(
                 f"output feedback reads a rotation {rotation!r} (3, 3) and an angular "
                 f"velocity {angular_velocity!r} (3,) from the plant's state, but "
@@ -383,9 +387,12 @@ def _check_navigation_parts(system, controller, estimator, sensors, specific_for
             f"{describe(specific_force)}."
         )
     layout = system.layout
-    sizes = dict(zip(names, (3, 3, 9, 3), strict=True))
-    for name, size in sizes.items():
-        if name not in layout.names or layout.component(name).size != size:
+    for name, size in zip(names, (3, 3, 9, 3), strict=True):
+        if (
+            not isinstance(name, str)
+            or name not in layout.names
+            or layout.component(name).size != size
+        ):
             raise ArgumentTypeError(
                 "navigation feedback reads a position, a velocity (3,), a rotation (3, 3) and "
                 f"an angular velocity (3,) named {names} from the plant's state, but "
