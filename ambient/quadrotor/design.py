@@ -31,9 +31,18 @@ from .._design.linearize import linearize
 from .._design.lqi import IntegralStateFeedback, lqi
 from .._design.lqr import lqr
 from .._design.tvlqr import tvlqr
-from .._validate import positive_number
+from .._errors import ArgumentTypeError
+from .._validate import describe, positive_int, positive_number, time_span
 from .model import LAYOUT, Quadrotor, hover_state
 from .reference import FlatReference
+
+
+def _check_quadrotor(quadrotor) -> Quadrotor:
+    if not isinstance(quadrotor, Quadrotor):
+        raise ArgumentTypeError(
+            f"quadrotor must be an ambient.quadrotor.Quadrotor, got {describe(quadrotor)}."
+        )
+    return quadrotor
 
 
 def vehicle_time_scale(quadrotor: Quadrotor) -> float:
@@ -41,6 +50,7 @@ def vehicle_time_scale(quadrotor: Quadrotor) -> float:
     acting at one arm's length, takes to turn the vehicle by about a radian about its slowest
     axis (0.20 s for Lee's vehicle). [``default_weights``][ambient.quadrotor.default_weights]
     scales velocity and rate excursions by it."""
+    _check_quadrotor(quadrotor)
     J = float(np.max(np.linalg.eigvalsh(np.asarray(quadrotor.inertia))))
     hover_rotor = float(quadrotor.mass) * float(quadrotor.gravity) / 4.0
     return float(np.sqrt(J / (float(quadrotor.arm) * hover_rotor)))
@@ -95,6 +105,9 @@ def default_weights(
     """
     tau = vehicle_time_scale(quadrotor)
     hover_rotor = float(quadrotor.mass) * float(quadrotor.gravity) / 4.0
+    for name, v in (("position", position), ("velocity", velocity), ("rate", rate),
+                    ("rotor_thrust", rotor_thrust)):  # fmt: skip
+        positive_number(name, v, allow_none=True)  # before they are derived from each other
     if position is None:
         position = _position_excursion(quadrotor)
     if velocity is None:
@@ -165,6 +178,7 @@ def hover_linearization(
 ) -> LinearSystem:
     """[``ambient.linearize``][] at the hover ``(position, 0, R_z(yaw), 0)``, ``u0 = (m g, 0)``:
     ``A`` (18, 18), ``B`` (18, 4)."""
+    _check_quadrotor(quadrotor)
     return linearize(quadrotor, hover_state(position, yaw), quadrotor.hover_input())
 
 
@@ -253,10 +267,19 @@ def tracking_tvlqr(
     **Returns:** a [``TimeVaryingStateFeedback``][ambient.TimeVaryingStateFeedback].
 
     **Raises:** [``GainConditionError``][ambient.GainConditionError] when the frozen
-    linearization at ``t1`` has no stabilizing Riccati solution.
+    linearization at ``t1`` has no stabilizing Riccati solution;
+    [``ArgumentTypeError``][ambient.ArgumentTypeError] for a ``quadrotor`` or ``reference``
+    of another kind; [``ArgumentError``][ambient.ArgumentError] for a ``t_span`` that is not
+    ``(t0, t1)`` with ``t0 < t1`` or ``check_points < 2``.
     """
-    t0, t1 = (float(t) for t in t_span)
-    lin = reference.linearize(quadrotor, np.linspace(t0, t1, int(check_points)), tol=tol)
+    _check_quadrotor(quadrotor)
+    if not isinstance(reference, FlatReference):
+        raise ArgumentTypeError(
+            f"reference must be an ambient.quadrotor.FlatReference, got {describe(reference)}."
+        )
+    t0, t1 = time_span("t_span", t_span)
+    check_points = positive_int("check_points", check_points, least=2)
+    lin = reference.linearize(quadrotor, np.linspace(t0, t1, check_points), tol=tol)
     Q0, R0 = default_weights(quadrotor)
     Q = weight_matrix("Q", Q0 if Q is None else Q, 18, definite=False)
     R = weight_matrix("R", R0 if R is None else R, 4, definite=True)

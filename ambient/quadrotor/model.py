@@ -405,7 +405,12 @@ def attitude_error(R, R_c) -> jax.Array:
 
 def hover_state(position=(0.0, 0.0, 0.0), yaw: float = 0.0) -> jax.Array:
     """The hover state ``(position, 0, R_z(yaw), 0)``, shape ``(18,)``; ``R_z(yaw)`` turns
-    ``e1`` by ``yaw`` radians about ``e3``."""
+    ``e1`` by ``yaw`` radians about ``e3``.
+
+    **Raises:** [``ShapeError``][ambient.ShapeError] for ``position`` not ``(3,)`` or ``yaw``
+    not a scalar; [``ArgumentTypeError``][ambient.ArgumentTypeError] for non-numbers."""
+    check_shape("position", position, (3,))
+    check_shape("yaw", yaw, ())
     c, s = (
         jnp.cos(jnp.asarray(yaw, dtype=jnp.float64)),
         jnp.sin(jnp.asarray(yaw, dtype=jnp.float64)),

@@ -14,6 +14,8 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
+from .._errors import ArgumentTypeError
+from .._validate import describe, standard_deviation
 from ..estimation import NavigationEKF, NavigationSensors, SensorModel
 from .model import E3, Quadrotor
 
@@ -38,9 +40,16 @@ def mocap_sensors(
     **Raises:** [``ArgumentError``][ambient.ArgumentError] for a negative standard deviation or a
     non-positive ``dt``.
     """
+    standard_deviation("bias_std", bias_std)  # before it picks the bias model
+    try:  # its range is SensorModel's to check (direction_std)
+        mag_std = jnp.asarray([magnetometer_std])
+    except (TypeError, ValueError, OverflowError):
+        raise ArgumentTypeError(
+            f"magnetometer_std must be a real number, got {describe(magnetometer_std)}."
+        ) from None
     mag = SensorModel(
         jnp.asarray(MAGNETIC_FIELD[None]),
-        jnp.asarray([magnetometer_std]),
+        mag_std,
         gyro_std,
         dt,
         "constant" if bias_std > 0 else "zero",
@@ -59,6 +68,10 @@ def navigation_ekf(
     """The ambient [``NavigationEKF``][ambient.estimation.NavigationEKF] for ``quadrotor``'s
     frame (gravity ``g e3``, ``e3`` down) and ``sensors`` (default
     [``mocap_sensors``][ambient.quadrotor.mocap_sensors])."""
+    if not isinstance(quadrotor, Quadrotor):
+        raise ArgumentTypeError(
+            f"quadrotor must be an ambient.quadrotor.Quadrotor, got {describe(quadrotor)}."
+        )
     sensors = mocap_sensors() if sensors is None else sensors
     gravity = jnp.asarray(quadrotor.gravity) * jnp.asarray(E3)
     return NavigationEKF(sensors, gravity, k_e=k_e, estimate_bias=estimate_bias)
