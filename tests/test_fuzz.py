@@ -13,9 +13,11 @@ import hypothesis.strategies as st
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 from hypothesis import given, settings
 
 import ambient
+from ambient import estimation as est
 from ambient import quadrotor as quad
 from ambient import rigid_body as rb
 from ambient.rigid_body import sample_initial_state
@@ -334,5 +336,300 @@ def test_quadrotor_raises_only_ambient_errors(mass, inertia, gravity, arm, c_tau
         return quad.Quadrotor(
             mass, inertia, gravity=gravity, arm=arm, c_tau_f=c_tau_f, k_e=k_e, f_max=f_max
         )
+
+    _checked(call)
+
+
+# -- estimation, output feedback and the quadrotor designs (issue 28, item 9) -------------
+# One sensor model (the benchmark's, dt = 0.01), one short run at rest (6 samples, written
+# out: drawing it with scenario() costs a compilation) and one estimator of each kind: the few
+# fuzzed calls that pass validation share their compilations.
+
+SENSORS = est.benchmark_sensors()
+GYRO = np.zeros((6, 3))
+DIRECTIONS = np.broadcast_to(np.asarray(SENSORS.references), (6, 2, 3)).copy()
+NAV = quad.mocap_sensors()
+NAV_EKF = quad.navigation_ekf(QUAD, NAV)
+OTHER_SENSORS = st.sampled_from(
+    [
+        SENSORS.noiseless(),  # a filter refuses a zero direction_std
+        est.SensorModel(SENSORS.references, SENSORS.direction_std, 0.01, 0.02),  # another dt
+        est.SensorModel(SENSORS.references[:1], SENSORS.direction_std[:1], 0.01, 0.01),  # p=1
+        est.SensorModel(SENSORS.references, SENSORS.direction_std, 0.01, 0.01, "random_walk"),
+        NAV,
+    ]
+)
+SENSOR_ARGS = _either(SENSORS, OTHER_SENSORS | JUNK)
+STD = _either(0.01, NUMBERS | JUNK | st.just(1e300))  # a std whose square overflows
+
+ESTIMATION_CONSTRUCTORS = {
+    "SensorModel": (
+        est.SensorModel,
+        [SENSORS.references, SENSORS.direction_std, 0.01, 0.01, "constant", 0.01, 0.0],
+    ),
+    "NavigationSensors": (est.NavigationSensors, [NAV.directions, 0.05, 0.01]),
+    "benchmark_sensors": (lambda b: est.benchmark_sensors(bias_std=b), [0.01]),
+    "mocap_sensors": (
+        lambda p, g, a, m, dt, b: quad.mocap_sensors(
+            position_std=p, gyro_std=g, accel_std=a, magnetometer_std=m, dt=dt, bias_std=b
+        ),
+        [0.01, 0.005, 0.05, 0.05, 0.01, 0.0],
+    ),
+    "check_initial_estimate": (est.check_initial_estimate, [np.eye(3), 0.01 * np.eye(3)]),
+    "initial_estimate": (est.initial_estimate, [jax.random.PRNGKey(0), np.eye(3), "angle", 0.1]),
+    "benchmark_rates": (est.benchmark_rates, [5, 0.01]),
+    "AmbientEKF": (
+        lambda s, k, b, n: est.AmbientEKF(s, k_e=k, estimate_bias=b, update_substeps=n),
+        [SENSORS, 1.0, False, 8],
+    ),
+    "MEKF": (est.MEKF, [SENSORS, False]),
+    "Mahony": (est.Mahony, [SENSORS, True, 1.0, 0.3, (1.0, 1.0)]),
+    "design_observer": (
+        lambda s, k, b, w: est.design_observer(s, k_e=k, estimate_bias=b, bias_walk_std=w),
+        [SENSORS, 1.0, True, None],
+    ),
+    "design_observer_poles": (
+        lambda s, p: est.design_observer(s, poles=p),
+        [SENSORS, -np.arange(1.0, 10.0)],
+    ),
+    "AmbientObserver.from_design": (
+        lambda s, k: est.AmbientObserver.from_design(s, k_e=k),
+        [SENSORS, 1.0],
+    ),
+    "NavigationEKF": (
+        lambda s, g, k, b, n: est.NavigationEKF(s, g, k_e=k, estimate_bias=b, update_substeps=n),
+        [NAV, np.array([0.0, 0.0, 9.81]), 1.0, False, 8],
+    ),
+    "navigation_ekf": (
+        lambda q, s, k, b: quad.navigation_ekf(q, s, k_e=k, estimate_bias=b),
+        [QUAD, NAV, 1.0, True],
+    ),
+}
+
+
+@settings(max_examples=120, deadline=None)
+@given(st.sampled_from(sorted(ESTIMATION_CONSTRUCTORS)), st.data())
+def test_estimation_constructors_raise_only_ambient_errors(name, data):
+    make, valid = ESTIMATION_CONSTRUCTORS[name]
+    args = [
+        data.draw(SENSOR_ARGS if isinstance(v, est.SensorModel) else _either(v), label=f"arg{i}")
+        for i, v in enumerate(valid)
+    ]
+    _only_ambient_errors(lambda: make(*args))
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    _either(0, JUNK | st.just(2**70) | st.just(jax.random.PRNGKey(1))),
+    st.just(None) | SENSOR_ARGS,
+    _either(0.05, NUMBERS | JUNK | st.just(0.055) | st.just(1e300)),
+    st.sampled_from(["gaussian", "angle", "haar"]) | FUZZ,
+    _either(0.1, NUMBERS | JUNK),
+    STD,
+)
+def test_scenario_raises_only_ambient_errors(key, sensors, duration, initial, error, P0_std):
+    # Traced by eval_shape, not run: what scenario checks is static (the key's kind, the
+    # sensors, duration, initial, the stds), and a run would compile the draw and the scan.
+    def call():
+        jax.eval_shape(
+            lambda: est.scenario(
+                key, sensors, duration=duration, initial=initial, initial_error=error,
+                P0_std=P0_std,
+            )
+        )  # fmt: skip
+
+    _only_ambient_errors(call)
+
+
+def _estimators():
+    return {
+        "Mahony": est.Mahony(SENSORS),
+        "MEKF": est.MEKF(SENSORS),
+        "AmbientEKF": est.AmbientEKF(SENSORS),
+        "AmbientObserver": est.AmbientObserver.from_design(SENSORS),
+    }
+
+
+ESTIMATORS = _estimators()
+SAMPLES = (
+    ARRAYS | JUNK | st.sampled_from([np.zeros((6, 3)), np.zeros((6, 2, 3)), np.zeros((5, 3))])
+)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    st.sampled_from(sorted(ESTIMATORS)),
+    _either(GYRO, SAMPLES),
+    _either(DIRECTIONS, SAMPLES),
+    _either(0.01, st.sampled_from([0.02, 0.0, -0.01, np.nan, "0.01", None, True])),
+    _either(np.eye(3), MATRICES | ARRAYS | JUNK),
+    st.sampled_from([None, 0.01 * np.eye(3)]) | MATRICES | ARRAYS | JUNK,
+    st.booleans(),
+)
+def test_estimator_run_raises_only_ambient_errors(name, gyro, directions, dt, R0, P0, wrap):
+    data = est.SensorData(gyro, directions, dt) if wrap else (gyro, directions, dt)
+    _only_ambient_errors(lambda: ESTIMATORS[name].run(data, R0, P0))
+
+
+NAV_X0 = np.asarray(NAV_EKF.layout.pack(jnp.zeros(3), jnp.zeros(3), jnp.eye(3)))
+NAV_P0 = 1e-4 * np.eye(9)
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    _either(np.zeros((6, 6)), ARRAYS | JUNK | st.just(np.zeros((5, 6)))),
+    _either(np.zeros((6, 6)), ARRAYS | JUNK | st.just(np.zeros((6, 3)))),
+    _either(0.01, st.sampled_from([0.02, 0.0, np.nan, None])),
+    _either(NAV_X0, ARRAYS | JUNK | st.just(np.zeros(15))),
+    _either(NAV_P0, MATRICES | ARRAYS | JUNK),
+    st.booleans(),
+)
+def test_navigation_run_raises_only_ambient_errors(imu, outputs, dt, x0, P0, wrap):
+    data = est.NavigationData(imu, outputs, dt) if wrap else (imu, outputs, dt)
+    _only_ambient_errors(lambda: NAV_EKF.run(data, x0, P0))
+
+
+# Output feedback: parts that fit, parts of the other plant (the quadrotor's), and junk.
+RB = rb.RigidBody()
+PD = rb.PDStabilizer(R0, 4.0, 2.0)
+LEE = quad.LeeController(HOVER, QUAD, check_ts=None)  # a quadrotor controller, built at once
+LOOP = est.OutputFeedback(RB, PD, ESTIMATORS["Mahony"], SENSORS)
+KEYS = _either(0, JUNK | st.sampled_from([2**70, jax.random.PRNGKey(3), jax.random.key(3)]))
+NAMES = st.sampled_from(["R", "Omega", "x", "v", "nope"]) | JUNK | ARRAYS
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    _either(RB, JUNK | st.just(QUAD)),
+    _either(PD, JUNK | st.just(LEE)),
+    st.sampled_from([ESTIMATORS["Mahony"], None, est.MEKF(SENSORS)])
+    | st.just(est.Mahony(est.SensorModel(SENSORS.references, SENSORS.direction_std, 0.01, 0.02)))
+    | st.just(NAV_EKF)
+    | JUNK,
+    SENSOR_ARGS,
+    KEYS,
+    _either(None, st.just(100.0) | NUMBERS | JUNK),
+    STD,
+    _either(None, MATRICES | ARRAYS | JUNK),
+    _either("R", NAMES),
+    _either("Omega", NAMES),
+)
+def test_output_feedback_raises_only_ambient_errors(
+    system, controller, estimator, sensors, key, rate, error_std, P0, rotation, rate_name
+):
+    def call():
+        loop = est.OutputFeedback(
+            system, controller, estimator, sensors, key=key, rate=rate,
+            initial_error_std=error_std, P0=P0, rotation=rotation, angular_velocity=rate_name,
+        )  # fmt: skip
+        loop.with_key(key)
+
+    _only_ambient_errors(call)
+    _only_ambient_errors(lambda: LOOP.with_key(key))
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    _either(QUAD, JUNK | st.just(RB)),
+    _either(LEE, JUNK | st.just(PD)),
+    _either(NAV_EKF, JUNK | st.just(ESTIMATORS["MEKF"]) | st.just(None)),
+    _either(NAV, JUNK | st.just(SENSORS)),
+    _either(QUAD.specific_force, JUNK | st.just(lambda x, u: x)),
+    KEYS,
+    _either(None, MATRICES | ARRAYS | JUNK | st.just(1e-4 * np.eye(9))),
+    _either(1.0, NUMBERS | JUNK),
+    st.lists(_either("x", NAMES), min_size=4, max_size=4),
+)
+def test_navigation_feedback_raises_only_ambient_errors(
+    system, controller, estimator, sensors, force, key, P0, scale, names
+):
+    def call():
+        est.NavigationFeedback(
+            system, controller, estimator, sensors, force, key=key, P0=P0,
+            initial_error_scale=scale, position=names[0], velocity=names[1],
+            rotation=names[2], angular_velocity=names[3],
+        ).with_key(key)  # fmt: skip
+
+    _only_ambient_errors(call)
+
+
+# The quadrotor designs at hover (one linearization point, the default weights unless fuzzed)
+# and Lee's controller (check_ts: one grid or none).
+W = quad.default_weights(QUAD)
+POSITIONS = _either((0.0, 0.0, 0.0), ARRAYS | JUNK)
+QUAD_DESIGNS = {
+    "hover_lqr": (
+        lambda q, Q, R, p, y: quad.hover_lqr(q, Q, R, position=p, yaw=y),
+        [QUAD, W[0], W[1], (0.0, 0.0, 0.0), 0.0],
+    ),
+    "hover_lqi": (
+        lambda q, Q, R, Qi, p, y: quad.hover_lqi(q, Q, R, Qi, position=p, yaw=y),
+        [QUAD, W[0], W[1], np.eye(3), (0.0, 0.0, 0.0), 0.0],
+    ),
+    "default_weights": (
+        lambda q, p, v, a, r, f, y: quad.default_weights(
+            q, position=p, velocity=v, attitude=a, rate=r, rotor_thrust=f, yaw_thrust=y
+        ),
+        [QUAD, None, None, 0.05, None, None, None],
+    ),
+    "vehicle_time_scale": (quad.vehicle_time_scale, [QUAD]),
+    "hover_state": (quad.hover_state, [(0.0, 0.0, 0.0), 0.0]),
+    "lee_case1_reference": (quad.lee_case1_reference, [QUAD]),
+    "LeeController": (
+        lambda r, q, kx, kv, kR, kO, ts: quad.LeeController(
+            r, q, k_x=kx, k_v=kv, k_R=kR, k_Omega=kO, check_ts=ts
+        ),
+        [HOVER, QUAD, 16.0, 5.6, 8.81, 2.54, None],
+    ),
+}
+# These linearize the vehicle at hover (one compilation, 4-8 s on 2 cores): the slow set.
+HOVER_DESIGNS = {
+    "hover_lqr": QUAD_DESIGNS.pop("hover_lqr"),
+    "hover_lqi": QUAD_DESIGNS.pop("hover_lqi"),
+    "hover_linearization": (quad.hover_linearization, [QUAD, (0.0, 0.0, 0.0), 0.0]),
+    "HoverLQRWeights": (
+        lambda q, Q, R, p, y: quad.HoverLQRWeights(q, Q, R, position=p, yaw=y),
+        [QUAD, W[0], W[1], (0.0, 0.0, 0.0), 0.0],
+    ),
+}
+
+
+def _fuzz_designs(designs, name, data):
+    make, valid = designs[name]
+    args = [data.draw(_either(v), label=f"arg{i}") for i, v in enumerate(valid)]
+    _checked(lambda: make(*args))
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.sampled_from(sorted(QUAD_DESIGNS)), st.data())
+def test_quadrotor_designs_raise_only_ambient_errors_or_give_finite_results(name, data):
+    _fuzz_designs(QUAD_DESIGNS, name, data)
+
+
+@pytest.mark.slow
+@settings(max_examples=40, deadline=None)
+@given(st.sampled_from(sorted(HOVER_DESIGNS)), st.data())
+def test_hover_designs_raise_only_ambient_errors_or_give_finite_results(name, data):
+    _fuzz_designs(HOVER_DESIGNS, name, data)
+
+
+@pytest.mark.slow
+@settings(max_examples=12, deadline=None)
+@given(
+    _either(QUAD, JUNK),
+    _either(HOVER, JUNK | st.just(REF)),
+    _either((0.0, 0.2), st.sampled_from([(0.2, 0.0), (0.0, np.nan), 3.0, None, ("a", 1)])),
+    _either(W[0], MATRICES | ARRAYS | JUNK),
+    _either(W[1], MATRICES | ARRAYS | JUNK),
+    _either(5, st.sampled_from([0, 1, -2, 2.5, True, "3", None])),
+    _either(5, st.sampled_from([0, 1, -2, 2.5, True, "3", None])),
+    _either(1e-8, BAD_TOLERANCES),
+)
+def test_tracking_tvlqr_raises_only_ambient_errors(q, ref, t_span, Q, R, num, check, tol):
+    def call():
+        gain = quad.tracking_tvlqr(
+            q, ref, t_span, Q, R, num_points=num, check_points=check, tol=tol
+        )
+        return gain(jnp.asarray(0.1), jnp.asarray(HOVER.state(0.0)), jnp.zeros(0))
 
     _checked(call)
