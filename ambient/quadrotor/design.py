@@ -32,9 +32,17 @@ from .._design.lqi import IntegralStateFeedback, lqi
 from .._design.lqr import lqr
 from .._design.tvlqr import tvlqr
 from .._errors import ArgumentTypeError
-from .._validate import positive_int, positive_number, time_span
+from .._validate import describe, positive_int, positive_number, time_span
 from .model import LAYOUT, Quadrotor, hover_state
 from .reference import FlatReference
+
+
+def _check_quadrotor(quadrotor) -> Quadrotor:
+    if not isinstance(quadrotor, Quadrotor):
+        raise ArgumentTypeError(
+            f"quadrotor must be an ambient.quadrotor.Quadrotor, got {describe(quadrotor)}."
+        )
+    return quadrotor
 
 
 def vehicle_time_scale(quadrotor: Quadrotor) -> float:
@@ -42,6 +50,7 @@ def vehicle_time_scale(quadrotor: Quadrotor) -> float:
     acting at one arm's length, takes to turn the vehicle by about a radian about its slowest
     axis (0.20 s for Lee's vehicle). [``default_weights``][ambient.quadrotor.default_weights]
     scales velocity and rate excursions by it."""
+    _check_quadrotor(quadrotor)
     J = float(np.max(np.linalg.eigvalsh(np.asarray(quadrotor.inertia))))
     hover_rotor = float(quadrotor.mass) * float(quadrotor.gravity) / 4.0
     return float(np.sqrt(J / (float(quadrotor.arm) * hover_rotor)))
@@ -96,6 +105,9 @@ def default_weights(
     """
     tau = vehicle_time_scale(quadrotor)
     hover_rotor = float(quadrotor.mass) * float(quadrotor.gravity) / 4.0
+    for name, v in (("position", position), ("velocity", velocity), ("rate", rate),
+                    ("rotor_thrust", rotor_thrust)):  # fmt: skip
+        positive_number(name, v, allow_none=True)  # before they are derived from each other
     if position is None:
         position = _position_excursion(quadrotor)
     if velocity is None:
@@ -166,6 +178,7 @@ def hover_linearization(
 ) -> LinearSystem:
     """[``ambient.linearize``][] at the hover ``(position, 0, R_z(yaw), 0)``, ``u0 = (m g, 0)``:
     ``A`` (18, 18), ``B`` (18, 4)."""
+    _check_quadrotor(quadrotor)
     return linearize(quadrotor, hover_state(position, yaw), quadrotor.hover_input())
 
 
@@ -275,10 +288,7 @@ def tracking_tvlqr(
 
 
 def _check_model_and_reference(quadrotor, reference) -> None:
-    if not isinstance(quadrotor, Quadrotor):
-        raise ArgumentTypeError(
-            f"quadrotor must be an ambient.quadrotor.Quadrotor, got {type(quadrotor).__name__}."
-        )
+    _check_quadrotor(quadrotor)
     if not isinstance(reference, FlatReference):
         raise ArgumentTypeError(
             f"reference must be an ambient.quadrotor.FlatReference, got "
