@@ -4,12 +4,15 @@ An estimator is a pure ``init``/``step`` pair over an
 [``EstimatorState``][ambient.estimation.EstimatorState], written for one run; a run is one
 ``jax.lax.scan`` over the samples, and many runs are ``jax.vmap`` over it. At step ``k`` the
 estimator propagates with the previous gyro sample ``omega_m[k-1]`` and then corrects with the
-current directions ``y[k]`` (the UKF-M benchmark's order).
+current directions ``y[k]`` (the UKF-M benchmark's order). That scan, ``scan_run``, is the one
+loop of every estimator's run, the navigation EKF's included.
 """
 
 from __future__ import annotations
 
 import abc
+from collections.abc import Callable
+from typing import Any, Protocol
 
 import equinox as eqx
 import jax
@@ -110,21 +113,38 @@ def _record(estimator: AbstractAttitudeEstimator, s: EstimatorState):
     return s.R, s.b, estimator.attitude_covariance(s), so3.orthogonality_error(s.R)
 
 
-def scan_run(estimator: AbstractAttitudeEstimator, data: SensorData, R0_hat, P0, record,
-             truth=None):  # fmt: skip
+class _Filter(Protocol):
+    """What ``scan_run`` asks of an estimator (an attitude estimator, the navigation EKF): its
+    state at ``t = 0`` and one step with the samples of a period."""
+
+    def init(self, x0_hat, P0) -> Any: ...
+
+    @property
+    def step(self) -> Callable[..., Any]: ...
+
+
+class _Data(Protocol):
+    """What ``scan_run`` asks of a run's data: the samples of each period ``k = 1..N``."""
+
+    def step_samples(self) -> tuple[jax.Array, ...]: ...
+
+
+def scan_run(estimator: _Filter, data: _Data, x0_hat, P0, record, truth=None):
     """Filter one run (unchecked) and keep ``record(s_k, truth_k)`` at every ``t_k``,
-    ``k = 0..N``, stacked: the one loop of every run. ``truth`` is a pytree of arrays with
-    leading axis ``N + 1`` handed to ``record`` sample by sample (``None``: nothing)."""
-    s0 = estimator.init(R0_hat, P0)
+    ``k = 0..N``, stacked: the one loop of every run. Step ``k`` is
+    ``estimator.step(s_{k-1}, *samples_k)`` with ``samples_k`` row ``k - 1`` of
+    ``data.step_samples()``. ``truth`` is a pytree of arrays with leading axis ``N + 1`` handed
+    to ``record`` sample by sample (``None``: nothing)."""
+    s0 = estimator.init(x0_hat, P0)
 
     def body(s, inputs):
-        gyro_prev, y, truth_k = inputs
-        s = estimator.step(s, gyro_prev, y)
+        samples, truth_k = inputs
+        s = estimator.step(s, *samples)
         return s, record(s, truth_k)
 
     head = jax.tree_util.tree_map(lambda a: a[0], truth)
     rest = jax.tree_util.tree_map(lambda a: a[1:], truth)
-    _, hist = jax.lax.scan(body, s0, (data.gyro[:-1], data.directions[1:], rest))
+    _, hist = jax.lax.scan(body, s0, (data.step_samples(), rest))
     first = record(s0, head)
     return jax.tree_util.tree_map(lambda f, h: jnp.concatenate([f[None], h]), first, hist)
 

@@ -54,7 +54,7 @@ from .._validate import (
 )
 from ..manifolds import so3
 from ..manifolds.so3_constraint import SO3Constraint, check_gain
-from .base import check_measurement_noise, direction_noise, joseph_update
+from .base import check_measurement_noise, direction_noise, joseph_update, scan_run
 from .ekf import correction_flow, tangent_basis
 from .process import AbstractProcess
 from .sensors import SensorModel, check_initial_estimate
@@ -177,6 +177,11 @@ class NavigationData(eqx.Module):
     imu: jax.Array
     outputs: jax.Array
     dt: float = eqx.field(static=True)
+
+    def step_samples(self) -> tuple[jax.Array, jax.Array, jax.Array]:
+        """The samples the filter's step ``k = 1..N`` takes: the IMU at both ends of the period
+        and the current outputs, ``(imu[:-1], imu[1:], outputs[1:])``."""
+        return self.imu[:-1], self.imu[1:], self.outputs[1:]
 
 
 class NavigationState(eqx.Module):
@@ -429,16 +434,7 @@ def check_navigation_data(data: NavigationData, sensors: NavigationSensors) -> N
 
 @eqx.filter_jit
 def _run(ekf: NavigationEKF, data: NavigationData, x0_hat, P0) -> NavigationEstimates:
-    s0 = ekf.init(x0_hat, P0)
-
-    def record(s):
+    def record(s, _):
         return s.x, ekf.covariance(s), so3.orthogonality_error(ekf.layout.unpack(s.x)["R"])
 
-    def body(s, inputs):
-        s = ekf.step(s, *inputs)
-        return s, record(s)
-
-    _, hist = jax.lax.scan(body, s0, (data.imu[:-1], data.imu[1:], data.outputs[1:]))
-    first = record(s0)
-    xs, P, drift = (jnp.concatenate([f[None], h]) for f, h in zip(first, hist, strict=True))
-    return NavigationEstimates(xs, P, drift)
+    return NavigationEstimates(*scan_run(ekf, data, x0_hat, P0, record))

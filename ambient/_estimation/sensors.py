@@ -147,6 +147,12 @@ class SensorData(eqx.Module):
     def num_steps(self) -> int:
         return int(self.gyro.shape[-2]) - 1
 
+    def step_samples(self) -> tuple[jax.Array, jax.Array]:
+        """The samples an attitude estimator's step ``k = 1..N`` takes: the previous gyro
+        sample and the current directions, ``(gyro[:-1], directions[1:])``, shapes
+        ``(N, 3)`` and ``(N, p, 3)``."""
+        return self.gyro[:-1], self.directions[1:]
+
 
 def check_sensor_data(data: SensorData, sensors: SensorModel) -> SensorData:
     """Raise unless ``data`` (one run, concrete) fits ``sensors``: same sample period, streams
