@@ -1,7 +1,9 @@
-"""Attitude estimation on the ambient embedding (issue 18): sensors, scenarios, estimators.
+"""Estimation on the ambient embedding (issue 18): the sensor model, the estimators and the
+output-feedback loops.
 
-The sensors and scenarios act on arrays of rotations and body rates, so they serve any model
-whose state holds a rotation.
+The sensors act on arrays of rotations and body rates, so they serve any model whose state
+holds a rotation. The UKF-M attitude benchmark's scenarios and sensors are experiments:
+their names here still work, imported from there on first use.
 """
 
 from ._estimation.base import AbstractAttitudeEstimator as AbstractAttitudeEstimator
@@ -27,20 +29,36 @@ from ._estimation.output_feedback import NavigationFeedback as NavigationFeedbac
 from ._estimation.output_feedback import OutputFeedback as OutputFeedback
 from ._estimation.process import AttitudeErrorSystem as AttitudeErrorSystem
 from ._estimation.process import AttitudeKinematics as AttitudeKinematics
-from ._estimation.scenarios import Scenario as Scenario
-from ._estimation.scenarios import benchmark as benchmark
-from ._estimation.scenarios import benchmark_rates as benchmark_rates
-from ._estimation.scenarios import bias_scenario as bias_scenario
-from ._estimation.scenarios import initial_estimate as initial_estimate
-from ._estimation.scenarios import large_error_scenario as large_error_scenario
-from ._estimation.scenarios import propagate_truth as propagate_truth
-from ._estimation.scenarios import scenario as scenario
 from ._estimation.sensors import SensorData as SensorData
 from ._estimation.sensors import SensorModel as SensorModel
 from ._estimation.sensors import attitude_of as attitude_of
-from ._estimation.sensors import benchmark_sensors as benchmark_sensors
 from ._estimation.sensors import check_initial_estimate as check_initial_estimate
 from ._estimation.sensors import check_sensor_data as check_sensor_data
 from ._estimation.sensors import direction_samples as direction_samples
 from ._estimation.sensors import gyro_samples as gyro_samples
 from ._estimation.sensors import measure as measure
+
+# The UKF-M benchmark's scenarios and sensors moved to ambient.experiments (issue 27, item 4);
+# their old path keeps working. They are looked up on first use, not imported here, so that
+# `import ambient` does not import the experiments.
+_MOVED_TO_EXPERIMENTS = frozenset(
+    {
+        "Scenario",
+        "benchmark",
+        "benchmark_rates",
+        "benchmark_sensors",
+        "bias_scenario",
+        "initial_estimate",
+        "large_error_scenario",
+        "propagate_truth",
+        "scenario",
+    }
+)
+
+
+def __getattr__(name: str):
+    if name in _MOVED_TO_EXPERIMENTS:
+        from .experiments import attitude_scenarios
+
+        return getattr(attitude_scenarios, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -116,21 +116,6 @@ def _check_direction_std(std) -> None:
             )
 
 
-def benchmark_sensors(*, bias_std: float = 0.0) -> SensorModel:
-    """The UKF-M attitude benchmark's sensors: 100 Hz, gyro 5 deg/s per sample, accelerometer
-    ``R^T g + 0.4 N(0, I)`` with ``g = (0, 0, -9.81)``, magnetometer ``R^T b + 0.3 N(0, I)``
-    with ``b = (0.33, 0, -0.95)``; with ``bias_std > 0`` (rad/s), a constant gyro bias drawn per
-    run."""
-    return SensorModel(
-        jnp.asarray(np.array([[0.0, 0.0, -9.81], [0.33, 0.0, -0.95]])),
-        jnp.asarray(np.array([0.4, 0.3])),
-        float(np.deg2rad(5.0)),
-        0.01,
-        "constant" if bias_std > 0 else "zero",
-        float(bias_std),
-    )
-
-
 class SensorData(eqx.Module):
     """Sensor samples at ``t_k = k dt``, ``k = 0..N``.
 
@@ -218,11 +203,6 @@ def check_initial_estimate(R0, P0=None, *, dim: int = 3) -> tuple[jax.Array, jax
             "(10 deg)^2 I for a 10-degree initial uncertainty."
         )
     return R0, jnp.asarray(P)
-
-
-def rotation_of(x, layout, name: str = "R") -> jax.Array:
-    """The rotation component ``name`` of one state ``x`` through ``layout``, shape ``(3, 3)``."""
-    return layout.unpack(x)[name]
 
 
 def attitude_of(system, xs, *, rotation: str = "R", rate: str = "Omega"):

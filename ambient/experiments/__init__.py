@@ -3,13 +3,23 @@
 The paper's Fig. 1 and Fig. 2 and the drift comparison on the rigid body; Lee 2010's two
 quadrotor cases, flown by Lee's controller and by the ambient designs; the quadrotor
 Monte-Carlo comparison from uniform attitudes; [``run_sweep``][ambient.experiments.run_sweep],
-the rigid-body sweep of ``ambient sweep``; the attitude-estimation study; ``rotorpy``'s
-vehicles flown by ``rotorpy``'s controller and the ambient designs; and the plots of these.
+the rigid-body sweep of ``ambient sweep``; the attitude-estimation study and its scenarios (the
+UKF-M benchmark); ``rotorpy``'s vehicles flown by ``rotorpy``'s controller and the ambient
+designs; and the plots of these.
 Each ``*_setup`` returns ``(system, controller, x0, ts)`` so the exact experiment can be rerun
 or varied. The pinned constants of a study (save grids, step sizes, thresholds) live here, not
 in the model namespaces.
 """
 
+from .attitude_scenarios import Scenario as Scenario
+from .attitude_scenarios import benchmark as benchmark
+from .attitude_scenarios import benchmark_rates as benchmark_rates
+from .attitude_scenarios import benchmark_sensors as benchmark_sensors
+from .attitude_scenarios import bias_scenario as bias_scenario
+from .attitude_scenarios import initial_estimate as initial_estimate
+from .attitude_scenarios import large_error_scenario as large_error_scenario
+from .attitude_scenarios import propagate_truth as propagate_truth
+from .attitude_scenarios import scenario as scenario
 from .estimation import EstimationStudy as EstimationStudy
 from .estimation import estimation_study as estimation_study
 from .estimation import plot_estimation as plot_estimation

@@ -31,12 +31,19 @@ from .._estimation.ekf import AmbientEKF
 from .._estimation.mahony import Mahony
 from .._estimation.mekf import MEKF
 from .._estimation.observer import AmbientObserver
-from .._estimation.scenarios import DEG, Scenario, benchmark, bias_scenario, large_error_scenario
-from .._estimation.sensors import SensorModel, benchmark_sensors, check_sensor_data
+from .._estimation.sensors import SensorModel, check_sensor_data
 from .._files import writing
 from .._linalg import polar3, spd_solve
 from .._validate import positive_int, random_key
 from ..manifolds import so3
+from .attitude_scenarios import (
+    DEG,
+    Scenario,
+    benchmark,
+    benchmark_sensors,
+    bias_scenario,
+    large_error_scenario,
+)
 
 ESTIMATORS = ("ambient_observer", "ambient_ekf", "mekf", "mahony")
 AHRS_ESTIMATORS = ("ahrs_mahony", "ahrs_ekf")

@@ -1,10 +1,12 @@
-"""The estimation scenarios, each reproducible from a key: the UKF-M attitude benchmark, the
-same with a constant gyro bias, and large initial errors.
+"""The attitude-estimation scenarios, each reproducible from a key: the UKF-M attitude
+benchmark, the same with a constant gyro bias, and large initial errors, with the benchmark's
+sensors. They are the estimation study's experiments; the sensor model and the estimators they
+feed are generic (``ambient.estimation``).
 
 **The benchmark** (as in UKF-M's attitude example): ``T = 100 s`` at 100 Hz, ``R(0) = I``; the
 body rate is ``0`` for ``t < 2 s`` and ``(0, 0, 10 deg/s)`` after, and the truth propagates as
 ``R_k = R_{k-1} exp(omega_{k-1} dt)``; sensors from
-[``benchmark_sensors``][ambient.estimation.benchmark_sensors]; initial estimate
+[``benchmark_sensors``][ambient.experiments.benchmark_sensors]; initial estimate
 ``R(0) exp(10 deg N(0, I))`` with ``P0 = (10 deg)^2 I``.
 """
 
@@ -16,11 +18,26 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._errors import ArgumentError
+from .._estimation.sensors import SensorData, SensorModel, measure
 from .._validate import positive_number, random_key
 from ..manifolds import so3
-from .sensors import SensorData, SensorModel, benchmark_sensors, measure
 
 DEG = float(np.pi / 180.0)
+
+
+def benchmark_sensors(*, bias_std: float = 0.0) -> SensorModel:
+    """The UKF-M attitude benchmark's sensors: 100 Hz, gyro 5 deg/s per sample, accelerometer
+    ``R^T g + 0.4 N(0, I)`` with ``g = (0, 0, -9.81)``, magnetometer ``R^T b + 0.3 N(0, I)``
+    with ``b = (0.33, 0, -0.95)``; with ``bias_std > 0`` (rad/s), a constant gyro bias drawn per
+    run."""
+    return SensorModel(
+        jnp.asarray(np.array([[0.0, 0.0, -9.81], [0.33, 0.0, -0.95]])),
+        jnp.asarray(np.array([0.4, 0.3])),
+        float(np.deg2rad(5.0)),
+        0.01,
+        "constant" if bias_std > 0 else "zero",
+        float(bias_std),
+    )
 
 
 class Scenario(eqx.Module):
@@ -86,8 +103,8 @@ def scenario(
     P0_std: float = 10.0 * DEG,
 ) -> Scenario:
     """One run of the benchmark trajectory with ``sensors`` (default
-    [``benchmark_sensors``][ambient.estimation.benchmark_sensors]) and an initial error drawn as
-    ``initial`` says (see [``initial_estimate``][ambient.estimation.initial_estimate]).
+    [``benchmark_sensors``][ambient.experiments.benchmark_sensors]) and an initial error drawn as
+    ``initial`` says (see [``initial_estimate``][ambient.experiments.initial_estimate]).
 
     Traceable in ``key`` (an int seed or a PRNG key; ``jax.vmap(lambda k: scenario(k, ...))(keys)``
     draws a batch); ``duration``, ``initial`` and the rest are static.
