@@ -2,8 +2,8 @@
 output-feedback loops.
 
 The sensors act on arrays of rotations and body rates, so they serve any model whose state
-holds a rotation. The UKF-M attitude benchmark's scenarios and sensors are experiments:
-their names here still work, imported from there on first use.
+holds a rotation. The UKF-M attitude benchmark's scenarios and sensors are experiments, in
+[``ambient.experiments``][ambient.experiments] (``benchmark_sensors``, ``scenario``, ...).
 """
 
 from ._estimation.base import AbstractAttitudeEstimator as AbstractAttitudeEstimator
@@ -37,28 +37,3 @@ from ._estimation.sensors import check_sensor_data as check_sensor_data
 from ._estimation.sensors import direction_samples as direction_samples
 from ._estimation.sensors import gyro_samples as gyro_samples
 from ._estimation.sensors import measure as measure
-
-# The UKF-M benchmark's scenarios and sensors moved to ambient.experiments (issue 27, item 4);
-# their old path keeps working. They are looked up on first use, not imported here, so that
-# `import ambient` does not import the experiments.
-_MOVED_TO_EXPERIMENTS = frozenset(
-    {
-        "Scenario",
-        "benchmark",
-        "benchmark_rates",
-        "benchmark_sensors",
-        "bias_scenario",
-        "initial_estimate",
-        "large_error_scenario",
-        "propagate_truth",
-        "scenario",
-    }
-)
-
-
-def __getattr__(name: str):
-    if name in _MOVED_TO_EXPERIMENTS:
-        from .experiments import attitude_scenarios
-
-        return getattr(attitude_scenarios, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

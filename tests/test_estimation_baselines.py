@@ -14,14 +14,15 @@ from scipy.spatial.transform import Rotation
 
 import ambient
 from ambient import estimation as est
+from ambient.experiments import attitude_scenarios as scenarios
 
 STEPS = 400
 
 
 @pytest.fixture(scope="module")
 def recording():
-    sc = est.bias_scenario(jax.random.PRNGKey(11), duration=STEPS * 0.01)
-    sensors = est.benchmark_sensors(bias_std=np.deg2rad(1.0))
+    sc = scenarios.bias_scenario(jax.random.PRNGKey(11), duration=STEPS * 0.01)
+    sensors = scenarios.benchmark_sensors(bias_std=np.deg2rad(1.0))
     return sc, sensors
 
 
@@ -143,9 +144,9 @@ def test_mekf_matches_a_numpy_transcription(recording, bias):
 
 
 def test_baselines_stay_on_the_truth_without_noise_or_initial_error():
-    sc = est.large_error_scenario(jax.random.PRNGKey(0), 0.0, noise=False, duration=5.0)
-    sensors = est.benchmark_sensors().noiseless()
-    for f in (est.Mahony(sensors), est.MEKF(est.benchmark_sensors(), estimate_bias=True)):
+    sc = scenarios.large_error_scenario(jax.random.PRNGKey(0), 0.0, noise=False, duration=5.0)
+    sensors = scenarios.benchmark_sensors().noiseless()
+    for f in (est.Mahony(sensors), est.MEKF(scenarios.benchmark_sensors(), estimate_bias=True)):
         got = f.run(sc.data, sc.R[0])
         err = np.abs(np.asarray(got.R_hat) - np.asarray(sc.R)).max()
         assert err < 1e-12, (type(f).__name__, err)

@@ -8,15 +8,16 @@ import numpy as np
 import pytest
 
 from ambient import estimation as est
+from ambient.experiments import attitude_scenarios as scenarios
 
 DEG = np.pi / 180
 
 
 @pytest.mark.slow  # four 60-s filter runs (8 s); the 1,000-run study measures the same
 def test_bias_is_estimated_by_every_estimator():
-    sensors = est.benchmark_sensors(bias_std=DEG)
+    sensors = scenarios.benchmark_sensors(bias_std=DEG)
     clean = sensors.noiseless()
-    sc = est.scenario(jax.random.PRNGKey(4), clean, duration=60.0, initial_error=0.0)
+    sc = scenarios.scenario(jax.random.PRNGKey(4), clean, duration=60.0, initial_error=0.0)
     b = np.asarray(sc.bias[0])
     assert np.abs(b).max() > 0.2 * DEG  # a real bias to find
     filters = {

@@ -13,10 +13,11 @@ import pytest
 import ambient
 from ambient import estimation as est
 from ambient import quadrotor as q
+from ambient.experiments import attitude_scenarios as scenarios
 from ambient.experiments import lee_setup, stabilization_setup
 from ambient.experiments.estimation import run_batch
 
-BENCH = est.benchmark_sensors()
+BENCH = scenarios.benchmark_sensors()
 
 
 def _one_direction(s=BENCH):
@@ -42,7 +43,7 @@ def test_filters_refuse_a_singular_measurement_covariance(build):
 
 
 def test_filters_still_run_noiseless_data_on_a_noise_model():
-    sc = est.large_error_scenario(jax.random.PRNGKey(0), 0.0, noise=False, duration=0.05)
+    sc = scenarios.large_error_scenario(jax.random.PRNGKey(0), 0.0, noise=False, duration=0.05)
     got = est.AmbientEKF(BENCH).run(sc.data, sc.R[0])
     assert np.all(np.isfinite(np.asarray(got.R_hat)))
 
@@ -84,7 +85,7 @@ def test_mahony_refuses_bad_gains(gains, error):
 def test_the_ahrs_mahony_wrapper_checks_its_gains_as_mahony_does(gains, error):
     from ambient.interop.ahrs import ahrs_mahony
 
-    sc = est.benchmark(jax.random.PRNGKey(0), duration=0.05)
+    sc = scenarios.benchmark(jax.random.PRNGKey(0), duration=0.05)
     with pytest.raises(error, match=next(iter(gains))):
         ahrs_mahony(sc.data, BENCH, sc.R0_hat, **gains)
 
@@ -178,8 +179,8 @@ def test_loops_that_fit_are_built(plants):
 
 # -- item 5: seeds and counts -------------------------------------------------------------------
 def test_scenario_takes_an_int_seed_like_the_rest_of_the_library():
-    a = est.scenario(3, duration=0.05)
-    b = est.scenario(jax.random.PRNGKey(3), duration=0.05)
+    a = scenarios.scenario(3, duration=0.05)
+    b = scenarios.scenario(jax.random.PRNGKey(3), duration=0.05)
     for x, y in zip(jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b), strict=True):
         np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
 
@@ -187,10 +188,10 @@ def test_scenario_takes_an_int_seed_like_the_rest_of_the_library():
 @pytest.mark.parametrize(
     "draw",
     [
-        lambda seed: est.scenario(seed, duration=0.05),
+        lambda seed: scenarios.scenario(seed, duration=0.05),
         lambda seed: est.OutputFeedback(*stabilization_setup()[:2], None, BENCH, key=seed),
         lambda seed: est.OutputFeedback(*stabilization_setup()[:2], None, BENCH).with_key(seed),
-        lambda seed: run_batch(est.Mahony(BENCH), est.benchmark, 2, seed=seed),
+        lambda seed: run_batch(est.Mahony(BENCH), scenarios.benchmark, 2, seed=seed),
         lambda seed: ambient.so3.random(seed),
     ],
     ids=["scenario", "output-feedback", "with-key", "study", "so3"],
@@ -206,9 +207,9 @@ def test_seeds_follow_one_rule(draw):
 def test_a_duration_is_a_whole_number_of_samples(duration):
     # Before: 0.015 s ran to 0.02 s unseen (and 0.004 s to 0.01 s).
     with pytest.raises(ambient.ArgumentError, match=rf"duration = {duration}.*dt = 0.01"):
-        est.scenario(jax.random.PRNGKey(0), duration=duration)
+        scenarios.scenario(jax.random.PRNGKey(0), duration=duration)
 
 
 def test_whole_durations_keep_their_length():
     for duration, steps in ((0.02, 2), (37 * 0.01, 37)):
-        assert est.scenario(jax.random.PRNGKey(0), duration=duration).data.num_steps == steps
+        assert scenarios.scenario(jax.random.PRNGKey(0), duration=duration).data.num_steps == steps

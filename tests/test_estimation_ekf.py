@@ -13,8 +13,9 @@ from scipy.stats import chi2
 
 import ambient
 from ambient import estimation as est
+from ambient.experiments import attitude_scenarios as scenarios
 
-SENSORS = est.benchmark_sensors()
+SENSORS = scenarios.benchmark_sensors()
 RUNS, DURATION = 20, 30.0
 
 
@@ -71,7 +72,7 @@ def test_propagation_damps_the_normal_directions_at_2_k_e(k_e):
 @pytest.fixture(scope="module")
 def runs():
     keys = jax.random.split(jax.random.PRNGKey(1), RUNS)
-    scs = jax.vmap(lambda k: est.benchmark(k, duration=DURATION))(keys)
+    scs = jax.vmap(lambda k: scenarios.benchmark(k, duration=DURATION))(keys)
 
     def stats(f):
         def one(sc):
@@ -153,7 +154,7 @@ def test_first_update_is_the_mekfs_to_rk4s_error():
     # From the same prior, P pushed forward, the ambient gain on the tangent space is the
     # MEKF's (H T = [hat(R^T a_i)]): the flow update lands where R exp(dtheta) does, to the
     # flow's RK4 error; the additive update R + R hat(dtheta) would be off by |dtheta|^2 / 2.
-    sc = est.benchmark(jax.random.PRNGKey(3), duration=0.05)
+    sc = scenarios.benchmark(jax.random.PRNGKey(3), duration=0.05)
     ekf, mekf = est.AmbientEKF(SENSORS), est.MEKF(SENSORS)
     a = ekf.step(ekf.init(sc.R0_hat, sc.P0), sc.data.gyro[0], sc.data.directions[1])
     b = mekf.step(mekf.init(sc.R0_hat, sc.P0), sc.data.gyro[0], sc.data.directions[1])
@@ -170,7 +171,7 @@ def test_first_update_is_the_mekfs_to_rk4s_error():
 @pytest.fixture(scope="module")
 def hundred_seconds():
     keys = jax.random.split(jax.random.PRNGKey(7), 4)
-    scs = jax.vmap(lambda k: est.benchmark(k))(keys)
+    scs = jax.vmap(lambda k: scenarios.benchmark(k))(keys)
 
     @eqx.filter_jit
     def estimates(f):
@@ -198,6 +199,6 @@ def test_R_hat_stays_within_1e_6_of_SO3_over_100_s(hundred_seconds):
 
 @pytest.mark.parametrize("bias", [False, True])
 def test_noiseless_run_from_the_truth_stays_on_it(bias):
-    sc = est.large_error_scenario(jax.random.PRNGKey(0), 0.0, noise=False, duration=10.0)
+    sc = scenarios.large_error_scenario(jax.random.PRNGKey(0), 0.0, noise=False, duration=10.0)
     got = est.AmbientEKF(SENSORS, estimate_bias=bias).run(sc.data, sc.R[0], sc.P0)
     assert np.abs(np.asarray(got.R_hat - sc.R)).max() < 1e-10

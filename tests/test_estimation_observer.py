@@ -11,8 +11,9 @@ from scipy.spatial.transform import Rotation
 
 import ambient
 from ambient import estimation as est
+from ambient.experiments import attitude_scenarios as scenarios
 
-SENSORS = est.benchmark_sensors()
+SENSORS = scenarios.benchmark_sensors()
 REFS = np.array([[0.0, 0.0, -9.81], [0.33, 0.0, -0.95]])
 
 
@@ -75,7 +76,7 @@ def test_k_e_zero_makes_the_design_ill_posed():
 
 
 def test_noiseless_run_from_the_truth_stays_on_it(observer):
-    sc = est.large_error_scenario(jax.random.PRNGKey(0), 0.0, noise=False, duration=20.0)
+    sc = scenarios.large_error_scenario(jax.random.PRNGKey(0), 0.0, noise=False, duration=20.0)
     got = observer.run(sc.data, sc.R[0])
     assert np.abs(np.asarray(got.R_hat - sc.R)).max() < 1e-10
 
@@ -89,7 +90,7 @@ def test_basin_from_179_degrees_on_a_grid(observer):
         dtype=float,
     )
     axes /= np.linalg.norm(axes, axis=1, keepdims=True)
-    sc = est.large_error_scenario(jax.random.PRNGKey(0), 0.0, noise=False, duration=150.0)
+    sc = scenarios.large_error_scenario(jax.random.PRNGKey(0), 0.0, noise=False, duration=150.0)
     R0 = Rotation.from_rotvec(np.deg2rad(179.0) * axes).as_matrix()
     final = jax.jit(jax.vmap(lambda r: observer.run(sc.data, r).R_hat[-1]))(R0)
     err = Rotation.from_matrix(
@@ -99,7 +100,7 @@ def test_basin_from_179_degrees_on_a_grid(observer):
 
 
 def test_constraint_term_keeps_R_hat_on_SO3(observer):
-    sc = est.benchmark(jax.random.PRNGKey(5))
+    sc = scenarios.benchmark(jax.random.PRNGKey(5))
     on = observer.run(sc.data, sc.R0_hat)
     off = observer.with_constraint_gain(0.0).run(sc.data, sc.R0_hat)
     # Over 100 s: within 1e-6 of SO(3) with k_e = 1; with k_e = 0 the drift accumulates.

@@ -10,13 +10,14 @@ from scipy.spatial.transform import Rotation
 
 import ambient
 from ambient import estimation as est
+from ambient.experiments import attitude_scenarios as scenarios
 
 DEG = np.pi / 180
 
 
 @pytest.fixture(scope="module")
 def bench():
-    return jax.jit(lambda k: est.benchmark(k, duration=20.0))(jax.random.PRNGKey(3))
+    return jax.jit(lambda k: scenarios.benchmark(k, duration=20.0))(jax.random.PRNGKey(3))
 
 
 def test_benchmark_truth_is_the_closed_form(bench):
@@ -55,7 +56,7 @@ def test_scenarios_are_reproducible_from_the_key():
             jax.random.split(jax.random.PRNGKey(0), 2000),
         ]
     )
-    scs = jax.jit(jax.vmap(lambda k: est.bias_scenario(k, duration=1.0)))(keys)
+    scs = jax.jit(jax.vmap(lambda k: scenarios.bias_scenario(k, duration=1.0)))(keys)
     a, b, c = (jax.tree_util.tree_map(lambda v, i=i: v[i], scs) for i in range(3))
     np.testing.assert_array_equal(np.asarray(a.data.gyro), np.asarray(b.data.gyro))
     assert np.abs(np.asarray(a.data.gyro - c.data.gyro)).max() > 1e-3
@@ -67,7 +68,7 @@ def test_scenarios_are_reproducible_from_the_key():
 
 
 def test_noiseless_sensors_are_exact():
-    sc = est.large_error_scenario(jax.random.PRNGKey(1), 90.0, noise=False, duration=3.0)
+    sc = scenarios.large_error_scenario(jax.random.PRNGKey(1), 90.0, noise=False, duration=3.0)
     np.testing.assert_array_equal(np.asarray(sc.data.gyro), np.asarray(sc.Omega))
     R = np.asarray(sc.R)
     want = np.stack(
@@ -81,7 +82,7 @@ def test_noiseless_sensors_are_exact():
 
 @pytest.mark.parametrize("angle", [30.0, 179.0])
 def test_large_initial_errors_have_their_angle(angle):
-    R0 = jax.vmap(lambda k: est.large_error_scenario(k, angle, duration=0.02).R0_hat)(
+    R0 = jax.vmap(lambda k: scenarios.large_error_scenario(k, angle, duration=0.02).R0_hat)(
         jax.random.split(jax.random.PRNGKey(2), 8)
     )
     mags = Rotation.from_matrix(np.asarray(R0)).magnitude()
@@ -110,7 +111,7 @@ def test_sensors_read_any_attitude_trajectory_through_its_layout():
 
 
 def test_bad_inputs_get_named_errors(bench):
-    sensors = est.benchmark_sensors()
+    sensors = scenarios.benchmark_sensors()
     data = bench.data
     est.check_sensor_data(data, sensors)
     short = est.SensorData(data.gyro, data.directions[::2], data.dt)

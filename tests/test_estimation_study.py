@@ -13,6 +13,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from ambient import estimation as est
+from ambient.experiments import attitude_scenarios as scenarios
 from ambient.experiments import estimation as study
 from ambient.experiments.writers import reproduce_estimation
 
@@ -57,10 +58,10 @@ def test_reproduce_writes_the_table_the_issue_asks_for(written):
 
 
 def test_a_batch_row_is_its_single_run():
-    f = est.MEKF(est.benchmark_sensors())
+    f = est.MEKF(scenarios.benchmark_sensors())
 
     def make(k):
-        return est.benchmark(k, duration=11.0)
+        return scenarios.benchmark(k, duration=11.0)
 
     st = study.run_batch(f, make, 4, seed=3, chunk=2)
     key = jax.random.split(jax.random.PRNGKey(3), 4)[3]
@@ -75,10 +76,10 @@ def test_a_batch_row_is_its_single_run():
 def test_the_batch_route_takes_each_runs_errors_as_a_single_run_does():
     # run_batch takes the errors inside the scan of a vmapped chunk (_scan_errors); the
     # reference is run_errors of one run at a time, from its stored estimates.
-    f = est.MEKF(est.benchmark_sensors(bias_std=np.deg2rad(1.0)), estimate_bias=True)
+    f = est.MEKF(scenarios.benchmark_sensors(bias_std=np.deg2rad(1.0)), estimate_bias=True)
 
     def make(k):
-        return est.bias_scenario(k, duration=11.0)
+        return scenarios.bias_scenario(k, duration=11.0)
 
     n = 3
     keys = jax.random.split(jax.random.PRNGKey(5), n)
@@ -105,9 +106,9 @@ def test_ahrs_adapters_get_the_frames_right():
     pytest.importorskip("ahrs")
     from ambient.interop.ahrs import ahrs_ekf, ahrs_mahony
 
-    sc = est.large_error_scenario(jax.random.PRNGKey(0), 0.0, noise=False, duration=10.0)
+    sc = scenarios.large_error_scenario(jax.random.PRNGKey(0), 0.0, noise=False, duration=10.0)
     sc = jax.tree_util.tree_map(np.asarray, sc)
-    sensors = est.benchmark_sensors()
+    sensors = scenarios.benchmark_sensors()
     for fn, tol in ((ahrs_ekf, 1e-3), (ahrs_mahony, 0.2)):
         R = fn(sc.data, sensors, sc.R[0])
         err = Rotation.from_matrix(np.einsum("kji,kjl->kil", R, sc.R)).magnitude()
@@ -119,8 +120,10 @@ def test_ahrs_ekf_covariance_is_read_from_its_own_steps():
     pytest.importorskip("ahrs")
     from ambient.interop.ahrs import ahrs_ekf
 
-    sc = jax.tree_util.tree_map(np.asarray, est.benchmark(jax.random.PRNGKey(1), duration=3.0))
-    sensors = est.benchmark_sensors()
+    sc = jax.tree_util.tree_map(
+        np.asarray, scenarios.benchmark(jax.random.PRNGKey(1), duration=3.0)
+    )
+    sensors = scenarios.benchmark_sensors()
     R_batch = ahrs_ekf(sc.data, sensors, sc.R0_hat, sc.P0)
     R_steps, P = ahrs_ekf(sc.data, sensors, sc.R0_hat, sc.P0, covariance=True)
     # Stepping its update ourselves is its batch constructor's loop, bit for bit.
@@ -155,13 +158,13 @@ def test_ahrs_mahony_bias_is_read_from_its_own_steps():
     pytest.importorskip("ahrs")
     from ambient.interop.ahrs import ahrs_mahony
 
-    sensors = est.benchmark_sensors()
+    sensors = scenarios.benchmark_sensors()
     # Noiseless sensors with a constant bias of 1 deg/s per axis: the bias is then observable
     # to the end (with the benchmark's noise its estimate wanders by tenths of a deg/s).
     biased = est.SensorModel(
         sensors.references, jnp.zeros(2), 0.0, sensors.dt, "constant", float(np.deg2rad(1.0))
     )
-    sc = est.scenario(jax.random.PRNGKey(5), biased, duration=100.0)
+    sc = scenarios.scenario(jax.random.PRNGKey(5), biased, duration=100.0)
     sc = jax.tree_util.tree_map(np.asarray, sc)
     R_batch = ahrs_mahony(sc.data, sensors, sc.R0_hat)
     R_steps, b = ahrs_mahony(sc.data, sensors, sc.R0_hat, bias=True)
@@ -178,7 +181,7 @@ def test_ahrs_runs_in_worker_processes_are_those_of_one_process():
     pytest.importorskip("ahrs")
     import functools
 
-    make = functools.partial(est.bias_scenario, duration=12.0)
+    make = functools.partial(scenarios.bias_scenario, duration=12.0)
     one = study.ahrs_runs("ahrs_mahony", make, 3, seed=4, workers=1)
     two = study.ahrs_runs("ahrs_mahony", make, 3, seed=4, workers=2)
     for key in ("rmse", "rmse10", "final", "t_conv", "bias_final", "rms_err"):

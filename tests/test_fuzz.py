@@ -20,6 +20,7 @@ import ambient
 from ambient import estimation as est
 from ambient import quadrotor as quad
 from ambient import rigid_body as rb
+from ambient.experiments import attitude_scenarios as scenarios
 from ambient.rigid_body import sample_initial_state
 
 TS = np.linspace(0.0, 1.0, 11)
@@ -345,7 +346,7 @@ def test_quadrotor_raises_only_ambient_errors(mass, inertia, gravity, arm, c_tau
 # out: drawing it with scenario() costs a compilation) and one estimator of each kind: the few
 # fuzzed calls that pass validation share their compilations.
 
-SENSORS = est.benchmark_sensors()
+SENSORS = scenarios.benchmark_sensors()
 GYRO = np.zeros((6, 3))
 DIRECTIONS = np.broadcast_to(np.asarray(SENSORS.references), (6, 2, 3)).copy()
 NAV = quad.mocap_sensors()
@@ -368,7 +369,7 @@ ESTIMATION_CONSTRUCTORS = {
         [SENSORS.references, SENSORS.direction_std, 0.01, 0.01, "constant", 0.01, 0.0],
     ),
     "NavigationSensors": (est.NavigationSensors, [NAV.directions, 0.05, 0.01]),
-    "benchmark_sensors": (lambda b: est.benchmark_sensors(bias_std=b), [0.01]),
+    "benchmark_sensors": (lambda b: scenarios.benchmark_sensors(bias_std=b), [0.01]),
     "mocap_sensors": (
         lambda p, g, a, m, dt, b: quad.mocap_sensors(
             position_std=p, gyro_std=g, accel_std=a, magnetometer_std=m, dt=dt, bias_std=b
@@ -376,8 +377,11 @@ ESTIMATION_CONSTRUCTORS = {
         [0.01, 0.005, 0.05, 0.05, 0.01, 0.0],
     ),
     "check_initial_estimate": (est.check_initial_estimate, [np.eye(3), 0.01 * np.eye(3)]),
-    "initial_estimate": (est.initial_estimate, [jax.random.PRNGKey(0), np.eye(3), "angle", 0.1]),
-    "benchmark_rates": (est.benchmark_rates, [5, 0.01]),
+    "initial_estimate": (
+        scenarios.initial_estimate,
+        [jax.random.PRNGKey(0), np.eye(3), "angle", 0.1],
+    ),
+    "benchmark_rates": (scenarios.benchmark_rates, [5, 0.01]),
     "AmbientEKF": (
         lambda s, k, b, n: est.AmbientEKF(s, k_e=k, estimate_bias=b, update_substeps=n),
         [SENSORS, 1.0, False, 8],
@@ -432,7 +436,7 @@ def test_scenario_raises_only_ambient_errors(key, sensors, duration, initial, er
     # sensors, duration, initial, the stds), and a run would compile the draw and the scan.
     def call():
         jax.eval_shape(
-            lambda: est.scenario(
+            lambda: scenarios.scenario(
                 key, sensors, duration=duration, initial=initial, initial_error=error,
                 P0_std=P0_std,
             )

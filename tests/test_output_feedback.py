@@ -11,6 +11,7 @@ from scipy.integrate import solve_ivp
 
 import ambient
 from ambient import estimation as est
+from ambient.experiments import attitude_scenarios as scenarios
 from ambient.experiments import stabilization_setup
 
 TS = np.linspace(0.0, 1.0, 11)
@@ -54,7 +55,7 @@ def _scipy_sampled_pd(x0, ts, period, K_P=4.0, K_D=2.0, k_e=1.0):
 
 def test_sampled_full_state_loop_matches_scipy(setup):
     system, controller, x0 = setup
-    sensors = est.benchmark_sensors()
+    sensors = scenarios.benchmark_sensors()
     loop = est.OutputFeedback(system, controller, None, sensors)
     traj = _run(system, loop, x0, dt=DT / 4)
     ref = _scipy_sampled_pd(x0, TS, sensors.dt)
@@ -67,11 +68,11 @@ def test_sampled_full_state_loop_matches_scipy(setup):
 @pytest.fixture(scope="module")
 def noiseless_runs(setup):
     system, controller, x0 = setup
-    clean = est.benchmark_sensors().noiseless()
+    clean = scenarios.benchmark_sensors().noiseless()
     # the filters keep the benchmark's noise model (they need a positive R), fed clean data
     estimators = {
-        "ekf": est.AmbientEKF(est.benchmark_sensors()),
-        "observer": est.AmbientObserver.from_design(est.benchmark_sensors()),
+        "ekf": est.AmbientEKF(scenarios.benchmark_sensors()),
+        "observer": est.AmbientObserver.from_design(scenarios.benchmark_sensors()),
     }
     full = _run(system, est.OutputFeedback(system, controller, None, clean), x0)
     runs = {}
@@ -96,7 +97,7 @@ def test_zero_noise_perfect_start_follows_full_state(noiseless_runs, name):
 @pytest.mark.slow  # a batch and single runs of the sampled loop
 def test_batch_rows_rerun_alone(setup):
     system, controller, x0 = setup
-    sensors = est.benchmark_sensors()
+    sensors = scenarios.benchmark_sensors()
     loop = est.OutputFeedback(system, controller, est.AmbientEKF(sensors), sensors, key=3)
     rng = np.random.default_rng(0)
     x0s = np.stack([x0, x0.copy()])
@@ -116,7 +117,7 @@ def test_batch_rows_rerun_alone(setup):
 
 def test_sampled_loop_refuses_bad_steps_and_rates(setup):
     system, controller, x0 = setup
-    sensors = est.benchmark_sensors()
+    sensors = scenarios.benchmark_sensors()
     loop = est.OutputFeedback(system, controller, None, sensors)
     with pytest.raises(ambient.ArgumentError, match="fixed step"):
         ambient.simulate(system, loop, x0, TS)

@@ -12,6 +12,7 @@ import pytest
 
 import ambient
 from ambient import estimation as est
+from ambient.experiments import attitude_scenarios as scenarios
 from ambient.experiments import stabilization_setup
 
 # Slow set (CI runs it too): reverse mode through the noisy sampled loop.
@@ -22,7 +23,7 @@ TS = np.linspace(0.0, 0.3, 31)
 
 def test_gradient_through_noisy_loop_matches_central_differences():
     system, controller, x0, _ = stabilization_setup()
-    sensors = est.benchmark_sensors()
+    sensors = scenarios.benchmark_sensors()
     loop = est.OutputFeedback(
         system, controller, est.AmbientObserver.from_design(sensors), sensors, key=7
     )
@@ -48,7 +49,7 @@ def test_joint_tuning_of_pd_and_observer_gains_runs_and_lowers_the_cost():
     from ambient.rigid_body import PDGains, sample_states
 
     system, controller, x0, _ = stabilization_setup()
-    sensors = est.benchmark_sensors()
+    sensors = scenarios.benchmark_sensors()
     observer = est.AmbientObserver.from_design(sensors)
     loop = est.OutputFeedback(system, controller, observer, sensors, key=1)
     cost = ambient.MonteCarloCost(sample_states(0, 2), TS, dt=0.01)

@@ -13,6 +13,7 @@ import ambient
 from ambient import estimation as est
 from ambient import quadrotor as q
 from ambient.experiments import ambient_setup, lee_setup
+from ambient.experiments import attitude_scenarios as scenarios
 
 
 def test_specific_force_is_the_acceleration_less_gravity_in_the_body_frame():
@@ -33,10 +34,12 @@ def test_navigation_loop_refuses_parts_that_do_not_fit():
     s = q.mocap_sensors()
     ekf = q.navigation_ekf(plant)
     with pytest.raises(ambient.ArgumentTypeError, match="NavigationEKF"):
-        est.NavigationFeedback(plant, lee, est.AmbientEKF(est.benchmark_sensors()), s,
+        est.NavigationFeedback(plant, lee, est.AmbientEKF(scenarios.benchmark_sensors()), s,
                                plant.specific_force)  # fmt: skip
     with pytest.raises(ambient.ArgumentTypeError, match="NavigationSensors"):
-        est.NavigationFeedback(plant, lee, ekf, est.benchmark_sensors(), plant.specific_force)
+        est.NavigationFeedback(
+            plant, lee, ekf, scenarios.benchmark_sensors(), plant.specific_force
+        )
     with pytest.raises(ambient.ArgumentTypeError, match="specific_force"):
         est.NavigationFeedback(plant, lee, ekf, s, 9.81)
     with pytest.raises(ambient.ArgumentTypeError, match="position=..."):

@@ -46,6 +46,7 @@ def test_csv_has_one_row_per_loop(study, tmp_path):
 def test_joint_tuning_study_tunes_on_training_runs_and_compares_on_held_out_ones():
     import ambient
     from ambient import estimation as est
+    from ambient.experiments import attitude_scenarios as scenarios
     from ambient.experiments import joint_tuning_study, stabilization_setup
     from ambient.experiments.output_feedback import HELD_OUT, OF_DT, OF_TS
     from ambient.rigid_body import sample_states
@@ -60,7 +61,7 @@ def test_joint_tuning_study_tunes_on_training_runs_and_compares_on_held_out_ones
     np.testing.assert_array_equal(s.untuned.x0, held)
     assert not np.allclose(held[:2], sample_states(0, 2))
     system, pd, _, _ = stabilization_setup()
-    sensors = est.benchmark_sensors()
+    sensors = scenarios.benchmark_sensors()
     loop = est.OutputFeedback(
         system, pd, est.AmbientObserver.from_design(sensors), sensors, key=HELD_OUT
     )

@@ -112,7 +112,7 @@ class AmbientEKF(AbstractAttitudeEstimator):
         update_substeps: int = 8,
     ):
         check_sensor_model(sensors, "AmbientEKF")
-        fix = " (e.g. AmbientEKF(benchmark_sensors()))"
+        fix = " (e.g. AmbientEKF(ambient.experiments.benchmark_sensors()))"
         check_measurement_noise("AmbientEKF", direction_noise(sensors), fix=fix)
         self.sensors = sensors
         self.process = AttitudeKinematics(k_e, estimate_bias)

@@ -49,7 +49,9 @@ class MEKF(AbstractAttitudeEstimator):
         check_sensor_model(self.sensors, "MEKF")
         check_bool("estimate_bias", self.estimate_bias)
         check_measurement_noise(
-            "MEKF", direction_noise(self.sensors), fix=" (e.g. MEKF(benchmark_sensors()))"
+            "MEKF",
+            direction_noise(self.sensors),
+            fix=" (e.g. MEKF(ambient.experiments.benchmark_sensors()))",
         )
 
     @property

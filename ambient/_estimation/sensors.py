@@ -70,7 +70,7 @@ def check_sensor_model(sensors, by: str) -> SensorModel:
     if not isinstance(sensors, SensorModel):
         raise ArgumentTypeError(
             f"{by} needs sensors that are an ambient.estimation.SensorModel (such as "
-            f"benchmark_sensors()), got {describe(sensors)}."
+            f"ambient.experiments.benchmark_sensors()), got {describe(sensors)}."
         )
     return sensors
 

@@ -47,9 +47,11 @@ _SMALL_ANGLE = 1e-3
 _NEAR_PI_COS = -0.9
 # How far from SO(3) log, angle, ... accept a matrix as a rotation.
 _ROTATION_TOL = 1e-6
-#: How far from SO(3) a traced matrix may be for log, angle, ... to answer at its nearest
-#: rotation (module docstring): within polar3's reach (six Newton steps converge from 0.5).
 NEAR_TOL = 0.25
+"""How far from SO(3) (``||R^T R - I||``) a traced matrix may be for ``log``, ``angle``,
+``geodesic_distance`` and ``as_quaternion_wxyz`` to answer at its nearest rotation (the polar
+factor) rather than NaN: within the reach of the six Newton steps that find it (they converge
+from 0.5)."""
 
 
 def _safe_norm(v):
