@@ -65,15 +65,26 @@ SUPPORTED = {
     "TrackingPDCrossTerm": lambda: (rb.RigidBody(), rb.TrackingPDCrossTerm(REF, 4.0, 2.0, 1.0)),
     "spherical pendulum + LQR": _pendulum_lqr,
     "ConstrainedSystem + LQR": _pendulum_constrained,
-}
-# These solve with the inertia (jnp.linalg.solve: lu, custom_linear_solve): no scalar rule.
-UNSUPPORTED = {
+    # These solve with the inertia by cofactors (_linalg.solve3, jnp.stack's primitive).
     "TorqueFree": lambda: (rb.RigidBody(), rb.TorqueFree(J)),
     "TorqueRigidBody + ComputedTorque": lambda: (
         rb.TorqueRigidBody(J),
         rb.ComputedTorque(rb.PDStabilizer(R0, 4.0, 2.0), J),
     ),
 }
+
+
+class _SolvingDamper(ambient.AbstractStaticController):
+    """u = -J^-1 Omega by jnp.linalg.solve (lu, custom_linear_solve): no scalar rule."""
+
+    def control(self, t, x):
+        return -jnp.linalg.solve(jnp.asarray(J), rb.unpack_state(x)[1])
+
+    def reference(self, t):
+        return rb.pack_state(jnp.eye(3), jnp.zeros(3)), jnp.zeros(3)
+
+
+UNSUPPORTED = {"a controller calling jnp.linalg.solve": lambda: (rb.RigidBody(), _SolvingDamper())}
 
 
 def _states(system, controller, k=3):
@@ -157,7 +168,7 @@ def _rigid(R, W, u, k_e=1.0):  # (rigid:tilde:eq)
 
 
 def test_unsupported_closed_loop_falls_back_with_one_warning():
-    system, controller = UNSUPPORTED["TorqueFree"]()
+    system, controller = UNSUPPORTED["a controller calling jnp.linalg.solve"]()
     x0 = jnp.asarray(rb.sample_states(0, 1, rate_radius=1.0)[0])
     ts = jnp.linspace(0.0, 0.5, 3)
     integrator = Integrator(ambient.RK4(), diffrax.ConstantStepSize(), 0.05, 16)

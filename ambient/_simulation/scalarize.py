@@ -357,6 +357,8 @@ _STRUCTURAL: dict[str, Callable[..., Any]] = {
     "squeeze": lambda x, *, dimensions: np.squeeze(x, axis=tuple(dimensions)).copy(),
     "expand_dims": lambda x, *, dimensions: np.expand_dims(x, tuple(dimensions)).copy(),
     "concatenate": lambda *xs, dimension: np.concatenate(xs, axis=dimension),
+    # jnp.stack binds a primitive of its own in recent JAX (0.10 on).
+    "stack": lambda *xs, axis: np.stack(xs, axis=axis),
     "slice": _slice,
     "pad": _pad,
     "rev": lambda x, *, dimensions: np.flip(x, axis=tuple(dimensions)).copy(),
