@@ -78,6 +78,9 @@ class QuaternionAttitude(ambient.AbstractSystem):
     def prepare(self):
         return self
 
+    def input_excess(self, x, u):
+        return jnp.zeros(())
+
 
 def state(q, w=(0.0, 0.0, 0.0)):
     return np.concatenate([np.asarray(q, dtype=float), np.asarray(w, dtype=float)])
@@ -295,6 +298,9 @@ class DoubleIntegrator(ambient.AbstractSystem):
 
     def prepare(self):
         return self
+
+    def input_excess(self, x, u):
+        return jnp.zeros(())
 
 
 def test_an_unconstrained_system_has_no_constraint_term():

@@ -59,6 +59,9 @@ class Ramp(ambient.AbstractSystem):
     def prepare(self):
         return self
 
+    def input_excess(self, x, u):
+        return jnp.zeros(())
+
 
 class Counter(ambient.AbstractSampledController):
     """``z = (samples so far, x_0 at the last sample)``; holds ``u = (-gain x_0(t_k), count)``,

@@ -22,7 +22,7 @@ from .._errors import ArgumentError
 from .._simulation.compile import LEAN_COMPILER_OPTIONS, filter_jit
 from .._simulation.scalarize import FAST_COMPILER_OPTIONS
 from .._simulation.solve import Integrator, solve
-from .._simulation.status import CONVERGED, judge, names
+from .._simulation.status import CONVERGED, Bounds, judge, names
 
 
 class BatchSpec(eqx.Module):
@@ -38,7 +38,7 @@ class BatchSpec(eqx.Module):
     ts: jax.Array
     integrator: Integrator  # its dt0 traced, so sweeps that differ only in dt share a compilation
     threshold: jax.Array  # traced too
-    drift_bound: jax.Array  # drift_tol, inf for none; traced
+    bounds: Bounds  # drift_tol and saturation_tol, inf for none; traced
     converge_on: tuple[str, ...] = eqx.field(static=True)
     history: bool = eqx.field(static=True)
     # With these, the array fields of system / controller carry one row per trajectory.
@@ -129,9 +129,8 @@ def _summarize(spec: BatchSpec, system, controller, x0):
     below = err <= spec.threshold
     # stays[k]: the error is below the threshold at every save time from ts[k] to the end.
     stays = jnp.flip(jnp.cumprod(jnp.flip(below).astype(jnp.int32)) > 0)
-    status, t_failed, max_drift, _ = judge(
-        system, ts, xs, x_refs, code, spec.drift_bound, converged=below[-1]
-    )
+    verdict = judge(system, ts, xs, us, x_refs, code, spec.bounds, converged=below[-1])
+    status, t_failed, max_drift = verdict.status, verdict.t_failure, verdict.max_drift
     t_converged = jnp.where(status == CONVERGED, ts[jnp.argmax(stays)], jnp.nan)
     out = {
         "x0": x0,
@@ -142,6 +141,8 @@ def _summarize(spec: BatchSpec, system, controller, x0):
         "max_drift": max_drift,
         "initial_distance": system.distance(x0, x_refs[0]),
         "final_error": err[-1],
+        "saturated_fraction": verdict.saturated_fraction,
+        "peak_input_excess": verdict.peak_input_excess,
     }
     for k, v in system.layout.distances(x0, x_refs[0]).items():
         out[f"initial_distance_{k}"] = v

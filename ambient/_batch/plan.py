@@ -195,7 +195,7 @@ def plan_sweep(
         ts=ts,
         integrator=options.integrator(ts),
         threshold=jnp.asarray(threshold, dtype=jnp.float64),
-        drift_bound=options.drift_bound,
+        bounds=options.bounds,
         converge_on=converge_on,
         history=history,
         system_batched=n_systems > 0,

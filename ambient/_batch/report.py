@@ -51,7 +51,16 @@ class Summaries(Protocol):
     def left_manifold(self) -> np.ndarray: ...
 
     @property
+    def saturated(self) -> np.ndarray: ...
+
+    @property
     def failed(self) -> np.ndarray: ...
+
+    @property
+    def saturated_fraction(self) -> np.ndarray | None: ...
+
+    @property
+    def peak_input_excess(self) -> np.ndarray | None: ...
 
 
 _METHODS = ("wilson", "clopper-pearson")
@@ -91,8 +100,12 @@ class VerificationReport:
     **Attributes:**
 
     - ``n``; ``n_converged``, ``n_not_converged`` and the failures ``n_diverged``,
-      ``n_non_finite``, ``n_max_steps``, ``n_left_manifold`` (the six sum to ``n``; see
-      [``BatchResult``][ambient.BatchResult] for what each status means).
+      ``n_non_finite``, ``n_max_steps``, ``n_left_manifold``, ``n_saturated`` (the seven sum
+      to ``n``; see [``Status``][ambient.Status] for what each means).
+    - ``n_input_saturated``: the runs whose commanded input was beyond the system's limits at
+      some save time, judged ``"saturated"`` or not; ``max_saturated_fraction``, the largest
+      fraction of a run's save times spent there, and ``max_peak_input_excess``, the furthest
+      beyond (in units of the limits' range; ``nan`` when unknown).
     - ``fraction_converged`` and its ``interval`` ``(low, high)`` at level ``confidence``
       by ``method`` (see [``binomial_interval``][ambient.binomial_interval]).
     - ``worst_final_error`` over the trajectories that did not fail, at index
@@ -111,6 +124,10 @@ class VerificationReport:
     n_non_finite: int
     n_max_steps: int
     n_left_manifold: int
+    n_saturated: int
+    n_input_saturated: int
+    max_saturated_fraction: float
+    max_peak_input_excess: float
     fraction_converged: float
     interval: tuple[float, float]
     confidence: float
@@ -146,6 +163,7 @@ class VerificationReport:
                 ("non_finite", self.n_non_finite),
                 ("max_steps", self.n_max_steps),
                 ("left_manifold", self.n_left_manifold),
+                ("saturated", self.n_saturated),
             )
         )
         lines = [
@@ -164,6 +182,12 @@ class VerificationReport:
                 f"slowest convergence: t = {self.slowest_convergence_time:g}  (trajectory "
                 f"{self.slowest_index})"
             )
+        if self.n_input_saturated:
+            lines.append(
+                f"input beyond its limits: in {self.n_input_saturated} of {self.n} runs (at "
+                f"most {100 * self.max_saturated_fraction:.3g}% of a run's save times, peak "
+                f"{self.max_peak_input_excess:.3g} of the limits' range beyond them)"
+            )
         if np.isfinite(self.max_drift):
             lines.append(
                 f"largest manifold error of a run that did not fail: {self.max_drift:.3g}"
@@ -176,6 +200,22 @@ class VerificationReport:
         from .. import plot
 
         return plot.plot_verification(self, **kwargs)
+
+
+def _saturation(result: Summaries) -> dict:
+    """How much of the sweep ran with its input beyond the limits (``nan`` when unknown)."""
+    fraction, peak = result.saturated_fraction, result.peak_input_excess
+    if fraction is None or peak is None:
+        return {"n_input_saturated": 0, "max_saturated_fraction": float("nan"),
+                "max_peak_input_excess": float("nan")}  # fmt: skip
+    fraction, peak = np.asarray(fraction), np.asarray(peak)
+    return {
+        "n_input_saturated": int(np.count_nonzero(fraction > 0)),
+        "max_saturated_fraction": float(np.max(fraction)) if fraction.size else float("nan"),
+        "max_peak_input_excess": float(np.nanmax(peak))
+        if np.any(np.isfinite(peak))
+        else float("nan"),
+    }
 
 
 def verification_report(
@@ -209,6 +249,8 @@ def verification_report(
         n_non_finite=int(result.non_finite.sum()),
         n_max_steps=int(result.max_steps.sum()),
         n_left_manifold=int(result.left_manifold.sum()),
+        n_saturated=int(result.saturated.sum()),
+        **_saturation(result),
         fraction_converged=k / n,
         interval=interval,
         confidence=float(confidence),

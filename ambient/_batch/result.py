@@ -47,6 +47,11 @@ class BatchResult:
     - ``peak_input_metrics``: the largest value over the save times of each of
       ``system.input_metrics`` (e.g. the peak rotor thrust), shape ``(N,)`` each; empty for a
       system that declares none.
+    - ``saturated_fraction``: the fraction of each run's save times at which its commanded
+      input was beyond the system's limits
+      ([``input_excess``][ambient.AbstractSystem.input_excess] positive), and
+      ``peak_input_excess``: how far beyond at most, in units of the limits' range; shape
+      ``(N,)`` each (``None`` for a sweep stored before they were recorded).
     """
 
     ts: np.ndarray
@@ -66,6 +71,8 @@ class BatchResult:
     primary: tuple[str, str] | None = None  # (component name, unit)
     max_drift: np.ndarray | None = None
     peak_input_metrics: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
+    saturated_fraction: np.ndarray | None = None
+    peak_input_excess: np.ndarray | None = None
 
     @classmethod
     def from_chunks(
@@ -101,6 +108,8 @@ class BatchResult:
             primary=None if primary is None else (str(primary[0]), str(primary[1])),
             max_drift=cat.get("max_drift"),
             peak_input_metrics=prefixed("peak_input_metric_"),
+            saturated_fraction=cat.get("saturated_fraction"),
+            peak_input_excess=cat.get("peak_input_excess"),
         )
 
     def __len__(self) -> int:
@@ -133,8 +142,13 @@ class BatchResult:
         return self.status == Status.LEFT_MANIFOLD.value
 
     @property
+    def saturated(self) -> np.ndarray:
+        """Judged ``"saturated"`` (with ``saturation_tol``)."""
+        return self.status == Status.SATURATED.value
+
+    @property
     def failed(self) -> np.ndarray:
-        """Any failure (diverged, non_finite, max_steps or left_manifold)."""
+        """Any failure (diverged, non_finite, max_steps, left_manifold or saturated)."""
         return np.isin(self.status, [s.value for s in FAILURES])
 
     def report(self, confidence: float = 0.95, method: str = "wilson") -> VerificationReport:

@@ -39,7 +39,8 @@ class AbstractSystem(eqx.Module):
     [``metrics``][ambient.AbstractSystem.metrics] (often just
     [``standard_metrics``][ambient.AbstractSystem.standard_metrics]),
     [``input_metrics``][ambient.AbstractSystem.input_metrics],
-    [``state_margin``][ambient.AbstractSystem.state_margin] and
+    [``state_margin``][ambient.AbstractSystem.state_margin],
+    [``input_excess``][ambient.AbstractSystem.input_excess] and
     [``prepare``][ambient.AbstractSystem.prepare].
 
     **What every system then has**, from the manifold it composes:
@@ -108,6 +109,14 @@ class AbstractSystem(eqx.Module):
         """A scalar, positive while ``x`` (shape ``(n,)``) is within the bounds the model
         declares around the reference ``x_ref`` (``inf`` for none). A run whose margin is not
         positive at a save time ends ``diverged``, never ``success``."""
+
+    @abc.abstractmethod
+    def input_excess(self, x: jax.Array, u: jax.Array) -> jax.Array:
+        """How far the commanded input ``u`` (shape ``(m,)``) at state ``x`` goes beyond the
+        limits the model declares, as a scalar in units of the limits' range: ``0`` within
+        them (and always for a model without limits), positive where the model saturates it.
+        Every run records the fraction of save times at which it is positive and its peak;
+        with ``saturation_tol`` a run saturated too often is ``"saturated"``."""
 
     @abc.abstractmethod
     def prepare(self) -> AbstractSystem:

@@ -25,6 +25,7 @@ from .._validate import (
 from .fixed_step import on_grid, step_count
 from .solve import Integrator
 from .solvers import RK4
+from .status import Bounds
 
 
 def check_ts(ts) -> jax.Array:
@@ -66,6 +67,15 @@ class SolveOptions:
       ([``manifold_error``][ambient.AbstractSystem.manifold_error], ``||R^T R - I||`` for the rigid
       body) may rise above its initial value at any save time before the run is flagged
       ``"left_manifold"`` (a number ``>= 0``, default ``1e-3``), or ``None`` never to flag it.
+    - ``saturation_tol``: ``None`` (default) records how often the commanded input was beyond
+      the limits the system declares ([``input_excess``][ambient.AbstractSystem.input_excess]
+      positive) and how far (``saturated_fraction``, ``peak_input_excess`` on a
+      [``Trajectory``][ambient.Trajectory] and every batch row) without judging it; a fraction
+      in ``[0, 1)`` makes a run saturated at more than that fraction of its save times
+      ``"saturated"``, never ``"success"`` (``0``: saturated at any save time). Off by
+      default because a model that declares limits also applies them (the quadrotor clips its
+      rotor thrusts), so a saturated run is a faithful simulation; whether it still validates
+      a design made for the unsaturated loop is the user's question, asked with this option.
     - ``check_step``: refuse ([``UnstableStepError``][ambient.UnstableStepError]) a fixed ``dt``
       outside the solver's stability region for the constraint term's modes normal to M (see
       [``ambient.stable_step_limit``][]); ``False`` runs it anyway, to study the instability.
@@ -83,6 +93,7 @@ class SolveOptions:
     manifold_tol: float | None = 1e-6
     drift_tol: float | None = 1e-3
     check_step: bool = True
+    saturation_tol: float | None = None
 
     def __post_init__(self):
         solver = diffrax.Tsit5() if self.solver is None else self.solver
@@ -106,6 +117,7 @@ class SolveOptions:
             "manifold_tol": positive_number("manifold_tol", self.manifold_tol, **tol),
             "drift_tol": positive_number("drift_tol", self.drift_tol, **tol),
             "check_step": check_bool("check_step", self.check_step),
+            "saturation_tol": _fraction("saturation_tol", self.saturation_tol),
         }
         for name, value in values.items():
             object.__setattr__(self, name, value)
@@ -180,9 +192,10 @@ class SolveOptions:
         return None if self.dt is None else jnp.asarray(self.dt, dtype=jnp.float64)
 
     @property
-    def drift_bound(self) -> jax.Array:
-        """``drift_tol`` as a traced array (``inf`` for ``None``)."""
-        return jnp.asarray(np.inf if self.drift_tol is None else self.drift_tol, jnp.float64)
+    def bounds(self) -> Bounds:
+        """``drift_tol`` and ``saturation_tol`` as the traced ``Bounds`` a run is judged by
+        (``inf`` for ``None``)."""
+        return Bounds(_bound(self.drift_tol), _bound(self.saturation_tol))
 
     def integrator(self, ts, adjoint: diffrax.AbstractAdjoint | None = None) -> Integrator:
         """The diffrax part of these options over the save times ``ts`` (concrete, shape
@@ -202,4 +215,21 @@ class SolveOptions:
             "max_steps": self.max_steps,
             "manifold_tol": self.manifold_tol,
             "drift_tol": self.drift_tol,
+            # Only when set: a sweep made before the option existed resumes unchanged.
+            **({} if self.saturation_tol is None else {"saturation_tol": self.saturation_tol}),
         }
+
+
+def _bound(tol: float | None) -> jax.Array:
+    return jnp.asarray(np.inf if tol is None else tol, jnp.float64)
+
+
+def _fraction(name: str, value) -> float | None:
+    value = positive_number(name, value, allow_zero=True, allow_none=True,
+                            what="a fraction in [0, 1) of the save times, or None")  # fmt: skip
+    if value is not None and not value < 1:
+        raise ArgumentError(
+            f"{name} must be a fraction in [0, 1) of the save times (0: saturated at any of "
+            f"them), or None never to judge saturation; got {value!r}."
+        )
+    return value

@@ -15,6 +15,7 @@ import enum
 from typing import NamedTuple
 
 import diffrax
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -36,6 +37,7 @@ class Status(enum.StrEnum):
     | ``non_finite`` | 4 | the state (or the controller's output) became NaN or infinite |
     | ``max_steps`` | 5 | the solver took ``max_steps`` steps before reaching ``ts[-1]`` |
     | ``left_manifold`` | 6 | the state stayed finite, but its manifold error rose more than ``drift_tol`` above its initial value |
+    | ``saturated`` | 7 | asked for with [``SolveOptions``][ambient.SolveOptions]'s ``saturation_tol``: the commanded input was beyond the limits the system declares ([``input_excess``][ambient.AbstractSystem.input_excess] positive) at more than that fraction of the save times |
 
     A batch asks one more question than a single run (did the error end below the threshold?), so
     its rows that did not fail are ``converged`` or ``not_converged`` where a single run is
@@ -49,6 +51,7 @@ class Status(enum.StrEnum):
     NON_FINITE = "non_finite"
     MAX_STEPS = "max_steps"
     LEFT_MANIFOLD = "left_manifold"
+    SATURATED = "saturated"
 
     @property
     def code(self) -> int:
@@ -58,7 +61,7 @@ class Status(enum.StrEnum):
     @property
     def failed(self) -> bool:
         """Whether this status is a failure (``diverged``, ``non_finite``, ``max_steps``,
-        ``left_manifold``)."""
+        ``left_manifold``, ``saturated``)."""
         return self in FAILURES
 
 
@@ -70,7 +73,10 @@ DIVERGED = Status.DIVERGED.code
 NON_FINITE = Status.NON_FINITE.code
 MAX_STEPS = Status.MAX_STEPS.code
 LEFT_MANIFOLD = Status.LEFT_MANIFOLD.code
-FAILURES = (Status.DIVERGED, Status.NON_FINITE, Status.MAX_STEPS, Status.LEFT_MANIFOLD)
+SATURATED = Status.SATURATED.code
+FAILURES = (
+    Status.DIVERGED, Status.NON_FINITE, Status.MAX_STEPS, Status.LEFT_MANIFOLD, Status.SATURATED
+)  # fmt: skip
 #: The longest name, so an array of names has one fixed-width dtype.
 NAME_DTYPE = f"<U{max(len(s.value) for s in Status)}"
 _NAMES = np.array([s.value for s in _ORDER], dtype=NAME_DTYPE)
@@ -99,40 +105,67 @@ def solver_code(result) -> jax.Array:
     )
 
 
+class Bounds(eqx.Module):
+    """The bounds a run is judged by, as traced arrays (so runs that differ only in them share
+    a compilation): ``drift``, [``SolveOptions``][ambient.SolveOptions]' ``drift_tol``, and
+    ``saturation``, its ``saturation_tol`` (each ``inf`` for ``None``). Built by
+    ``SolveOptions.bounds``."""
+
+    drift: jax.Array
+    saturation: jax.Array
+
+
 class Verdict(NamedTuple):
     """What ``judge`` says of one trajectory: ``status`` (a code), ``t_failure`` (the first
     save time at which it failed, ``nan`` when it did not), ``max_drift`` (the largest finite
-    manifold error over the save times, ``nan`` when there is none) and ``manifold_errors``
-    (the manifold error at each save time, shape ``(T,)``)."""
+    manifold error over the save times, ``nan`` when there is none), ``manifold_errors``
+    (the manifold error at each save time, shape ``(T,)``), ``input_excess`` (the system's
+    [``input_excess``][ambient.AbstractSystem.input_excess] at each save time, ``(T,)``),
+    ``saturated_fraction`` (the fraction of save times at which it is positive) and
+    ``peak_input_excess`` (its largest finite value)."""
 
     status: jax.Array
     t_failure: jax.Array
     max_drift: jax.Array
     manifold_errors: jax.Array
+    input_excess: jax.Array
+    saturated_fraction: jax.Array
+    peak_input_excess: jax.Array
 
 
-def judge(system, ts, xs, x_refs, code, drift_bound, converged=None) -> Verdict:
+def judge(system, ts, xs, us, x_refs, code, bounds: Bounds, converged=None) -> Verdict:
     """The status of one trajectory: the one computation behind every status the library
     reports (module docstring). Written for one trajectory; ``jax.vmap`` it for a batch.
 
-    **Arguments:** ``system``, whose ``manifold_error`` and ``state_margin`` it asks;
-    ``ts`` (``(T,)``); ``xs``, the states (``(T, n)``); ``x_refs``, the reference at each save
-    time (``(T, n)``); ``code``, the solver's verdict (``solver_code``); ``drift_bound``,
-    ``drift_tol`` (``inf`` for none); ``converged``, for a batch row, whether its error ended
-    within the threshold (a boolean scalar; ``None`` for a single run).
+    **Arguments:** ``system``, whose ``manifold_error``, ``state_margin`` and
+    ``input_excess`` it asks; ``ts`` (``(T,)``); ``xs``, the states (``(T, n)``); ``us``, the
+    commanded inputs (``(T, m)``); ``x_refs``, the reference at each save time (``(T, n)``);
+    ``code``, the solver's verdict (``solver_code``); ``bounds``, a ``Bounds``;
+    ``converged``, for a batch row, whether its error ended within the threshold (a boolean
+    scalar; ``None`` for a single run).
 
     **Returns:** a ``Verdict``. Without ``converged`` a run that did not fail is ``SUCCESS``;
-    with it, ``CONVERGED`` or ``NOT_CONVERGED``. A status is never differentiated: its inputs
-    pass through ``stop_gradient``.
+    with it, ``CONVERGED`` or ``NOT_CONVERGED``. A run that failed otherwise keeps that
+    failure; one that did not, but whose saturated fraction exceeds ``bounds.saturation``, is
+    ``SATURATED``. A status is never differentiated: its inputs pass through
+    ``stop_gradient``.
     """
-    xs, x_refs = jax.lax.stop_gradient((xs, x_refs))
+    xs, us, x_refs = jax.lax.stop_gradient((xs, us, x_refs))
     drift = jax.vmap(system.manifold_error)(xs)
     margin = jax.vmap(system.state_margin)(xs, x_refs)
-    status, t_failure, max_drift = _classify(code, ts, xs, drift, drift_bound, margin)
+    status, t_failure, max_drift = _classify(code, ts, xs, drift, bounds.drift, margin)
+    excess = jax.vmap(system.input_excess)(xs, us)
+    saturated = excess > 0  # NaN compares False: a non-finite run is non_finite already
+    fraction = jnp.mean(saturated.astype(ts.dtype))
+    over = (status == SUCCESS) & (fraction > bounds.saturation)
+    status = jnp.where(over, SATURATED, status)
+    t_failure = jnp.where(over, ts[jnp.argmax(saturated)], t_failure)
+    peak = jnp.max(jnp.where(jnp.isfinite(excess), excess, -jnp.inf))
+    peak = jnp.where(jnp.isneginf(peak), jnp.nan, peak)
     if converged is not None:
         finished = jnp.where(converged, CONVERGED, NOT_CONVERGED)
         status = jnp.where(status == SUCCESS, finished, status)
-    return Verdict(status, t_failure, max_drift, drift)
+    return Verdict(status, t_failure, max_drift, drift, excess, fraction, peak)
 
 
 def _classify(code, ts, xs, drift, drift_bound, margin):

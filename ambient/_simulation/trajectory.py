@@ -15,14 +15,15 @@ from .._core.controller import explain_failure
 from .._core.layout import StateLayout
 from .._errors import UnknownKeyError
 from .._files import writing
+from .options import SolveOptions
 from .status import Status, judge, status_of
 
 
 @eqx.filter_jit
-def _references_and_metrics(system, controller, ts, xs, code, drift_bound):
+def _references_and_metrics(system, controller, ts, xs, us, code, bounds):
     system = system.prepare()
     x_refs, _ = jax.vmap(controller.reference)(ts)
-    verdict = judge(system, ts, xs, x_refs, code, drift_bound)
+    verdict = judge(system, ts, xs, us, x_refs, code, bounds)
     return x_refs, jax.vmap(system.metrics)(xs, x_refs), verdict
 
 
@@ -65,6 +66,12 @@ class Trajectory:
       save time, shape ``(T,)``; ``max_drift``: its largest finite value.
     - ``n_steps``, ``max_steps``: the solver steps taken and allowed; ``drift_tol``: the
       drift bound the run was judged by (``None``: none).
+    - ``input_excess``: the system's
+      [``input_excess``][ambient.AbstractSystem.input_excess] at every save time (how far the
+      commanded input was beyond its limits, in units of their range; 0 within them), shape
+      ``(T,)``; ``saturated_fraction``: the fraction of save times at which it is positive;
+      ``peak_input_excess``: its largest value; ``saturation_tol``: the fraction beyond which
+      the run counts as ``"saturated"`` (``None``: never, only recorded).
     - ``t_stalled``: for a ``"non_finite"`` adaptive run that stalled between saves, rejecting
       every step into NaN or infinite states that no save shows, the time it stalled at
       (``t_failure`` is the first save time it did not reach); ``nan`` otherwise.
@@ -86,6 +93,10 @@ class Trajectory:
     drift_tol: float | None = None
     explanation: str = ""
     t_stalled: float = float("nan")
+    input_excess: np.ndarray | None = None
+    saturated_fraction: float = float("nan")
+    peak_input_excess: float = float("nan")
+    saturation_tol: float | None = None
 
     @classmethod
     def from_arrays(
@@ -108,10 +119,11 @@ class Trajectory:
         [``SolveOptions``][ambient.SolveOptions] of the run; ``x0`` the initial state, where a
         run that failed before any finite save asks its controller why; ``t_stalled`` the
         solve's (``nan``: none)."""
-        drift_tol = None if options is None else options.drift_tol
-        bound = jnp.asarray(np.inf if drift_tol is None else drift_tol, dtype=jnp.float64)
+        # Without options nothing bounds the drift or the saturation.
+        judged = SolveOptions(drift_tol=None) if options is None else options
+        drift_tol = judged.drift_tol
         x_refs, batched, verdict = _references_and_metrics(
-            system, controller, ts, xs, jnp.asarray(code), bound
+            system, controller, ts, xs, us, jnp.asarray(code), judged.bounds
         )
         status = status_of(verdict.status)
         # jax returns dicts with sorted keys; keep the system's order for CSV columns/plots.
@@ -135,6 +147,10 @@ class Trajectory:
             n_steps=n_steps,
             max_steps=None if options is None else options.max_steps,
             drift_tol=drift_tol,
+            input_excess=np.asarray(verdict.input_excess),
+            saturated_fraction=float(verdict.saturated_fraction),
+            peak_input_excess=float(verdict.peak_input_excess),
+            saturation_tol=judged.saturation_tol,
             explanation=_explain(controller, status, ts, xs, np.asarray(zs), us, x0),
             t_stalled=float(t_stalled),
         )
@@ -144,9 +160,17 @@ class Trajectory:
         """What happened, in one sentence or two."""
         span = f"[{self.ts[0]:g}, {self.ts[-1]:g}]"
         if self.status == "success":
-            return f"Simulation succeeded on {span}."
+            return f"Simulation succeeded on {span}.{self._saturation_note()}"
         head = f"Simulation on {span} failed"
         last = self._last_saved()
+        if self.status == "saturated":
+            return (
+                f"{head}: the commanded input was beyond the system's limits at "
+                f"{100 * self.saturated_fraction:.3g}% of the save times (from t = "
+                f"{self.t_failure:g}), more than saturation_tol = {self.saturation_tol:g} allows; "
+                f"at its peak {self.peak_input_excess:.3g} of the limits' range beyond them. "
+                "The system applied what its limits allow, so the loop ran, but not as designed."
+            )
         if self.status == "max_steps":
             steps = "" if self.n_steps is None else f"; {self.n_steps} steps were taken"
             limit = "" if self.max_steps is None else f" (max_steps = {self.max_steps}{steps})"
@@ -189,6 +213,16 @@ class Trajectory:
         return (
             f"{head}: the solver stopped early (diffrax reported a failure other than the "
             f"step limit) before t = {self.t_failure:g}{last}."
+        )
+
+    def _saturation_note(self) -> str:
+        if not self.saturated_fraction > 0:  # nan (no record) compares False
+            return ""
+        return (
+            f" The commanded input was beyond the system's limits at "
+            f"{100 * self.saturated_fraction:.3g}% of the save times (peak "
+            f"{self.peak_input_excess:.3g} of the limits' range beyond them), which the "
+            "system clipped; saturation_tol= makes that a status."
         )
 
     def _last_saved(self) -> str:

@@ -34,7 +34,7 @@ from .._simulation.simulate import check_modules
 from .._simulation.solve import Integrator, solve
 from .._simulation.solvers import RK4
 from .._simulation.stability import check_initial_states
-from .._simulation.status import SUCCESS, judge, names
+from .._simulation.status import SUCCESS, Bounds, judge, names
 from .._validate import as_real_array, check_finite, positive_int, positive_number, shape_str
 
 #: ``running_cost(t, x, u, x_ref, u_ref) -> scalar``, written for one time and one state.
@@ -117,14 +117,15 @@ def trajectory_cost(
 
     **Returns:** a scalar.
     """
+    inf = jnp.asarray(jnp.inf)
+    bounds = Bounds(inf if drift_bound is None else jnp.asarray(drift_bound), inf)
     return _cost_and_status(
-        system, controller, x0, ts, solver, dt0, max_steps, running_cost, checkpoints,
-        jnp.inf if drift_bound is None else drift_bound,
-    )[0]  # fmt: skip
+        system, controller, x0, ts, solver, dt0, max_steps, running_cost, checkpoints, bounds
+    )[0]
 
 
 def _cost_and_status(
-    system, controller, x0, ts, solver, dt0, max_steps, running_cost, checkpoints, drift_bound
+    system, controller, x0, ts, solver, dt0, max_steps, running_cost, checkpoints, bounds
 ):
     """``(J, status code, t_failure)`` of one trajectory (the status by ``status.judge``, as
     ``simulate``'s)."""
@@ -136,7 +137,8 @@ def _cost_and_status(
     x_refs, u_refs = jax.vmap(controller.reference)(ts)
     ell = jax.vmap(running_cost)(ts, xs, us, x_refs, u_refs)
     total = jnp.sum(0.5 * (ell[1:] + ell[:-1]) * jnp.diff(ts))
-    code, t_failure, _, _ = judge(system, ts, xs, x_refs, sol.code, drift_bound)
+    verdict = judge(system, ts, xs, us, x_refs, sol.code, bounds)
+    code, t_failure = verdict.status, verdict.t_failure
     ok = sol.ok & (code == SUCCESS)
     return jnp.where(ok, total, jnp.nan), code, t_failure
 
@@ -188,7 +190,7 @@ class MonteCarloCost(eqx.Module):
     weights: jax.Array  # (n_chunks, chunk): 1/N for real rows, 0 for padding
     ts: jax.Array
     dt0: jax.Array  # options.dt, traced: costs differing only in dt share a compilation
-    drift_bound: jax.Array  # options.drift_bound, traced likewise
+    bounds: Bounds  # options.bounds (drift_tol, saturation_tol), traced likewise
     # The exact step count of ts at dt (not options.max_steps): the adjoint keeps
     # log(max_steps) checkpoints, so the backward pass grows with it.
     max_steps: int = eqx.field(static=True)
@@ -233,7 +235,7 @@ class MonteCarloCost(eqx.Module):
         self.weights = jnp.asarray(w.reshape(n_chunks, size))
         self.ts = ts
         self.dt0 = jnp.asarray(opts.dt, dtype=jnp.float64)
-        self.drift_bound = opts.drift_bound
+        self.bounds = opts.bounds
         self.options = opts
         # The steps taken (diffrax's count), with the slack this budget has always had.
         self.max_steps = step_count(float(ts[-1] - ts[0]), opts.dt) + len(ts) + 2
@@ -351,7 +353,7 @@ def _chunk_costs(cost: MonteCarloCost, system, controller):
 
     def run(modules, x0):
         return _cost_and_status(*modules, x0, cost.ts, cost.solver, cost.dt0,
-                                cost.max_steps, ell, cost.checkpoints, cost.drift_bound)  # fmt: skip
+                                cost.max_steps, ell, cost.checkpoints, cost.bounds)  # fmt: skip
 
     def one(x0):
         if cost.failure_cost is None:

@@ -184,8 +184,10 @@ def median_interval(values, confidence: float = 0.95) -> tuple[float, float, flo
     return float(np.median(v)), float(v[max(lo - 1, 0)]), float(v[min(hi, n - 1)])
 
 
-#: Every status a run can end with, in the order of the table's columns.
-STATUSES = tuple(str(st) for st in Status if st is not Status.SUCCESS)
+#: Every status a run of the study can end with, in the order of the table's columns: not
+#: ``saturated``, which the study does not judge (no ``saturation_tol``; its rotor limits are
+#: the plant's, and the peak rotor thrust column shows how hard they are met).
+STATUSES = tuple(str(st) for st in Status if st not in (Status.SUCCESS, Status.SATURATED))
 
 
 @dataclasses.dataclass(frozen=True)

@@ -260,6 +260,15 @@ class Quadrotor(AbstractSystem):
             "thrust": self.applied_input(u)[0],
         }
 
+    def input_excess(self, x, u) -> jax.Array:
+        """How far the commanded rotor thrusts ``A^-1 u`` go beyond ``[f_min, f_max]``, in
+        units of ``f_max - f_min`` (``(7.5 f_max - f_max) / f_max = 6.5`` for a command of
+        ``7.5 f_max`` with ``f_min = 0``): ``0`` within them, and without rotor limits."""
+        f = self.rotor_thrusts(check_shape("u", u, (4,)))
+        over = jnp.maximum(jnp.max(f - self.f_max), jnp.max(self.f_min - f))
+        span = jnp.where(self.rotor_limits, self.f_max - self.f_min, 1.0)
+        return jnp.where(self.rotor_limits, jnp.maximum(over, 0.0) / span, 0.0)
+
     def state_margin(self, x, x_ref) -> jax.Array:
         """``position_bound - |x - x_ref|`` (m): a vehicle farther than ``position_bound``
         from its reference (fallen, flown off) has left the declared bounds."""

@@ -95,6 +95,10 @@ class AbstractRigidBody(AbstractSystem):
         """No state bounds: ``inf``."""
         return jnp.asarray(jnp.inf)
 
+    def input_excess(self, x, u) -> jax.Array:
+        """No input limits: ``0``."""
+        return jnp.zeros(())
+
     def prepare(self):
         """Nothing derived: ``self``."""
         return self
