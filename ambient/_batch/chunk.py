@@ -23,6 +23,7 @@ from .._simulation.compile import LEAN_COMPILER_OPTIONS, filter_jit
 from .._simulation.scalarize import FAST_COMPILER_OPTIONS
 from .._simulation.solve import Integrator, solve
 from .._simulation.status import CONVERGED, judge, names
+from .chunks import pad_rows
 
 
 class BatchSpec(eqx.Module):
@@ -54,10 +55,7 @@ class BatchSpec(eqx.Module):
             return self
 
         def take(a):
-            block = a[lo:hi]
-            if hi - lo < size:
-                block = jnp.concatenate([block, jnp.repeat(block[-1:], size - (hi - lo), 0)])
-            return block
+            return pad_rows(a[lo:hi], size, jnp)
 
         out = self
         for name in ("system", "controller"):

@@ -31,11 +31,11 @@ from .._validate import (
     check_finite,
     check_optional_bool,
     describe,
-    positive_int,
     positive_number,
     shape_str,
 )
 from .chunk import BatchSpec, stack_modules
+from .chunks import Chunks, pad_rows
 from .executors import check_client
 from .fingerprint import digest, fingerprint
 from .result import BatchResult
@@ -66,8 +66,13 @@ class Plan:
         return len(self.states)
 
     @property
+    def chunking(self) -> Chunks:
+        """How the ``n`` rows split into chunks of ``size`` (the one chunker, ``chunks.py``)."""
+        return Chunks(self.n, self.size)
+
+    @property
     def n_chunks(self) -> int:
-        return -(-self.n // self.size)
+        return self.chunking.count
 
     @property
     def first_system(self) -> AbstractSystem:
@@ -75,7 +80,7 @@ class Plan:
 
     def bounds(self, i: int) -> tuple[int, int]:
         """Rows ``lo:hi`` of chunk ``i``."""
-        return i * self.size, min((i + 1) * self.size, self.n)
+        return self.chunking.bounds(i)
 
     def check_rows(self, lo: int, block: np.ndarray) -> None:
         """The checks of [``simulate``][ambient.simulate] on rows ``lo:lo + len(block)``."""
@@ -97,11 +102,8 @@ class Plan:
             block = self.states.rows(lo, hi, self.size)
             self.check_rows(lo, block[: hi - lo])
             return block
-        block = self.states.array[lo:hi]
-        if hi - lo < self.size:  # repeat the last state so every chunk has one shape
-            pad = np.repeat(block[-1:], self.size - (hi - lo), axis=0)
-            block = np.concatenate([block, pad])
-        return block
+        # The last state repeated, so every chunk has one shape.
+        return pad_rows(self.states.array[lo:hi], self.size)
 
     def chunk_spec(self, i: int) -> BatchSpec:
         return self.spec.rows(*self.bounds(i), self.size)
@@ -171,12 +173,12 @@ def plan_sweep(
             raise ShapeError(
                 f"{name} is a sequence of {count} but x0s has {n} rows; give one per trajectory."
             )
-    size = int(min(positive_int("chunk_size", chunk_size), n))
+    chunks = Chunks.at_most(n, chunk_size, name="chunk_size")
     threshold = positive_number("threshold", threshold)
     history = check_bool("history", history)
     names = list(first_system.metrics(states.first, first_controller.reference(ts[0])[0]))
     converge_on = _metric_names(converge_on, names)
-    _check_size(n, size, -(-n // size), first_system, len(names), ts.shape[0], history)
+    _check_size(n, chunks.size, chunks.count, first_system, len(names), ts.shape[0], history)
     spec = BatchSpec(
         system=systems,
         controller=controllers,
@@ -191,8 +193,8 @@ def plan_sweep(
         fast=_use_fast(fast, options, n, ts),
     )
     plan = Plan(systems, controllers, states, ts, options, threshold, converge_on, history,
-                size, spec)  # fmt: skip
-    first = states.array if states.array is not None else states.rows(*plan.bounds(0), size)
+                chunks.size, spec)  # fmt: skip
+    first = states.array if states.array is not None else states.rows(*plan.bounds(0), chunks.size)
     plan.check_rows(0, first)
     return plan
 

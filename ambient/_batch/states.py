@@ -11,6 +11,7 @@ import numpy as np
 
 from .._errors import ArgumentTypeError, ShapeError
 from .._validate import describe, positive_int, random_key, shape_str
+from .chunks import pad_rows
 from .fingerprint import digest, fingerprint
 
 #: Rows are drawn in blocks of this many (a multiple of every SIMD width).
@@ -84,9 +85,7 @@ class SampledStates:
             )
         start = lo - first * BLOCK
         out = out[start : start + hi - lo]
-        if pad_to is not None and pad_to > hi - lo:
-            out = np.concatenate([out, np.repeat(out[-1:], pad_to - (hi - lo), axis=0)])
-        return out
+        return out if pad_to is None else pad_rows(out, pad_to)
 
     def fingerprint(self, notes: list[str]) -> dict:
         """What identifies these states in a sweep's manifest."""

@@ -20,6 +20,7 @@ from .._core.controller import AbstractController
 from .._core.system import AbstractSystem
 from .._errors import SweepFileError, SweepNotFoundError
 from .._simulation.options import SolveOptions
+from .chunks import Chunks
 from .executors import run_plan
 from .files import MANIFEST, read_manifest
 from .plan import check_callbacks, plan_sweep
@@ -158,7 +159,7 @@ def load_batch(directory: str | os.PathLike) -> BatchResult:
         raise SweepNotFoundError(f"No sweep manifest {path}.")
     params = read_manifest(path)["params"]
     try:
-        n_chunks = -(-int(params["n_trajectories"]) // int(params["chunk_size"]))
+        n_chunks = Chunks(int(params["n_trajectories"]), int(params["chunk_size"])).count
         ts, threshold, converge_on = params["ts"], params["threshold"], params["converge_on"]
     except (KeyError, TypeError, ValueError, ZeroDivisionError) as e:
         raise SweepFileError(

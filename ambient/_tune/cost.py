@@ -23,6 +23,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._batch.chunks import Chunks
 from .._core.controller import AbstractController
 from .._core.system import AbstractSystem
 from .._design.checks import weight_matrix
@@ -223,14 +224,10 @@ class MonteCarloCost(eqx.Module):
             raise ShapeError(f"x0s must have shape (N, n), N >= 1, got {shape_str(x0s.shape)}.")
         check_finite("x0s", x0s)
         n = x0s.shape[0]
-        size = n if chunk_size is None else positive_int("chunk_size", chunk_size)
-        size = min(size, n)
-        n_chunks = -(-n // size)
-        pad = n_chunks * size - n
-        w = np.r_[np.full(n, 1.0 / n), np.zeros(pad)]
-        x0s = np.concatenate([x0s, np.repeat(x0s[-1:], pad, axis=0)])
-        self.x0s = jnp.asarray(x0s.reshape(n_chunks, size, -1))
-        self.weights = jnp.asarray(w.reshape(n_chunks, size))
+        chunks = Chunks.at_most(n, n if chunk_size is None else chunk_size, name="chunk_size")
+        shape = (chunks.count, chunks.size)  # padded with the last row, weighing 0
+        self.x0s = jnp.asarray(chunks.pad(x0s).reshape(*shape, -1))
+        self.weights = jnp.asarray(chunks.weights().reshape(shape))
         self.ts = ts
         self.dt0 = jnp.asarray(opts.dt, dtype=jnp.float64)
         self.drift_bound = opts.drift_bound

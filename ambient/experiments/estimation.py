@@ -26,6 +26,7 @@ import jax.numpy as jnp
 import numpy as np
 from scipy.stats import chi2
 
+from .._batch.chunks import Chunks
 from .._estimation.base import AbstractAttitudeEstimator, scan_run
 from .._estimation.ekf import AmbientEKF
 from .._estimation.mahony import Mahony
@@ -157,20 +158,20 @@ def run_batch(
     first, NaN when there is one chunk only."""
     n = positive_int("n", n)
     # The largest chunk size <= chunk that divides n: every chunk has one shape.
-    chunk = max(d for d in range(1, min(positive_int("chunk", chunk), n) + 1) if n % d == 0)
+    chunks = Chunks.dividing(n, chunk, name="chunk")
     keys = jax.random.split(random_key(seed, "seed"), n)
 
     draw = _drawer(make_scenario)
     parts, ts = [], None
     elapsed, steps = 0.0, 0
-    for i in range(0, n, chunk):
-        scs = draw(keys[i : i + chunk])
+    for lo, hi in chunks:
+        scs = draw(keys[lo:hi])
         t0 = time.perf_counter()
         out, ts = _one_chunk(estimator, scs)
         parts.append(jax.tree_util.tree_map(np.asarray, out))
-        if i > 0:  # the first chunk pays the compilation
+        if lo > 0:  # the first chunk pays the compilation
             elapsed += time.perf_counter() - t0
-            steps += chunk * (len(ts) - 1)
+            steps += (hi - lo) * (len(ts) - 1)
     sums = {k: np.asarray(sum(p[k] for p in parts)) for k in _SUMS}
     per_run = {k: np.concatenate([p[k] for p in parts]) for k in _PER_RUN}
     return BatchStats(
@@ -255,8 +256,8 @@ def _numpy_runs(make_scenario, keys, chunk: int = 50):
     # The runs' scenarios as NumPy, drawn by the batches' own compiled draw (so an ahrs
     # filter sees the data the JAX estimators see), a chunk of keys at a time.
     draw = _drawer(make_scenario)
-    for i in range(0, len(keys), chunk):
-        scs = jax.tree_util.tree_map(np.asarray, draw(keys[i : i + chunk]))
+    for lo, hi in Chunks.at_most(len(keys), chunk):
+        scs = jax.tree_util.tree_map(np.asarray, draw(keys[lo:hi]))
         for k in range(len(scs.ts)):
             yield jax.tree_util.tree_map(lambda a, k=k: a[k], scs)
 
