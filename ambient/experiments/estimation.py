@@ -13,10 +13,8 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import multiprocessing
 import time
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -27,6 +25,7 @@ import numpy as np
 from scipy.stats import chi2
 
 from .._batch.chunks import Chunks
+from .._batch.executors import map_processes
 from .._estimation.base import AbstractAttitudeEstimator, scan_run
 from .._estimation.ekf import AmbientEKF
 from .._estimation.mahony import Mahony
@@ -281,13 +280,7 @@ def ahrs_runs(
     workers = positive_int("workers", workers)
     keys = jax.random.split(random_key(seed, "seed"), n)
     run = functools.partial(_ahrs_one, which)
-    if workers == 1 or n == 1:
-        outs = [run(sc) for sc in _numpy_runs(make_scenario, keys)]
-    else:
-        # spawn, not fork: this process runs JAX's threads.
-        ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(min(workers, n), mp_context=ctx) as pool:
-            outs = list(pool.map(run, _numpy_runs(make_scenario, keys)))
+    outs = map_processes(run, _numpy_runs(make_scenario, keys), count=n, workers=workers)
     ekf = which == "ahrs_ekf"
 
     def stacked(key):  # (n, N+1); NaN where the filter has no such figure

@@ -48,14 +48,13 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-from tqdm.auto import tqdm
 
+from .._batch.executors import run_jobs
 from .._batch.report import binomial_interval
 from .._batch.result import BatchResult
 from .._batch.sweep import simulate_batch
@@ -422,22 +421,19 @@ def monte_carlo_comparison(
         "chunk_size": chunk,
         "progress": False,
     }
-    bar = tqdm(total=len(scenarios) * len(controllers), unit="batch", desc="monte-carlo",
-               disable=progress is False, delay=0.0 if progress else 3.0)  # fmt: skip
     verify_steps = VERIFY_STEPS * step_count(t1, dt) if verify else None
-    run = functools.partial(
-        _controller_batches, plants=plants, x0s=x0s, ts=ts, dt=dt, verify_steps=verify_steps,
-        common=common, done=lambda: bar.update(1),
-    )  # fmt: skip
-    # One thread per controller: JAX releases the GIL while it compiles and runs, and
-    # compilation is most of a small comparison (each controller compiles an RK4 program and
-    # an adaptive one), so the controllers' compilations overlap on the cores. Each thread
-    # computes what it would alone; the rows keep the scenario-major order.
-    try:
-        with ThreadPoolExecutor(max_workers=len(controllers)) as pool:
-            by_controller = dict(zip(controllers, pool.map(run, controllers), strict=True))
-    finally:
-        bar.close()
+    jobs = [
+        functools.partial(_controller_batches, name, plants=plants, x0s=x0s, ts=ts, dt=dt,
+                          verify_steps=verify_steps, common=common)
+        for name in controllers
+    ]  # fmt: skip
+    # One job (a thread) per controller: compilation is most of a small comparison (each
+    # controller compiles an RK4 program and an adaptive one), and side by side the
+    # controllers' compilations overlap on the cores (run_jobs). Each job computes what it
+    # would alone; the rows keep the scenario-major order.
+    done = run_jobs(jobs, total=len(scenarios) * len(controllers), unit="batch",
+                    desc="monte-carlo", progress=progress)  # fmt: skip
+    by_controller = dict(zip(controllers, done, strict=True))
     results, outcomes, rows = {}, {}, []
     for scenario in scenarios:
         for name in controllers:
@@ -449,7 +445,7 @@ def monte_carlo_comparison(
     return MonteCarloComparison(results, outcomes, rows, n, int(seed), settings)
 
 
-def _controller_batches(name, *, plants, x0s, ts, dt, verify_steps, common, done):
+def _controller_batches(name, done, *, plants, x0s, ts, dt, verify_steps, common):
     """One controller designed and run in every scenario (``plants``: scenario -> plants), each
     RK4 failure re-run on adaptive Tsit5 when ``verify_steps`` (its step budget) is set:
     scenario -> ``(RK4 result, outcome)``. ``done()`` is called after each scenario."""
