@@ -43,6 +43,7 @@ from .._errors import ArgumentTypeError, NonFiniteError, SampleRateError, ShapeE
 from .._linalg import spd_solve
 from .._simulation.solvers import RK4
 from .._validate import (
+    as_real_array,
     check_bool,
     check_finite,
     check_shape,
@@ -51,10 +52,11 @@ from .._validate import (
     positive_int,
     positive_number,
     shape_str,
+    standard_deviation,
 )
 from ..manifolds import so3
 from ..manifolds.so3_constraint import SO3Constraint, check_gain
-from .base import check_measurement_noise, direction_noise, joseph_update
+from .base import check_measurement_noise, direction_noise, joseph_update, scan_run
 from .ekf import correction_flow, tangent_basis
 from .process import AbstractProcess
 from .sensors import SensorModel, check_initial_estimate
@@ -86,7 +88,7 @@ class NavigationKinematics(AbstractProcess):
     input_dim: int = eqx.field(static=True)
 
     def __init__(self, gravity, k_e: float = 1.0, estimate_bias: bool = False):
-        g = check_shape("gravity", jnp.asarray(gravity, dtype=jnp.float64), (3,))
+        g = check_shape("gravity", gravity, (3,)).astype(jnp.float64)
         check_finite("gravity", g)
         self.gravity = g
         self.k_e = check_gain(k_e)
@@ -138,8 +140,8 @@ class NavigationSensors(eqx.Module):
                 f"directions must be an ambient.estimation.SensorModel, got "
                 f"{describe(self.directions)}."
             )
-        positive_number("accel_std", self.accel_std, allow_zero=True)
-        positive_number("position_std", self.position_std, allow_zero=True)
+        standard_deviation("accel_std", self.accel_std)
+        standard_deviation("position_std", self.position_std)
 
     @property
     def dt(self) -> float:
@@ -177,6 +179,11 @@ class NavigationData(eqx.Module):
     imu: jax.Array
     outputs: jax.Array
     dt: float = eqx.field(static=True)
+
+    def step_samples(self) -> tuple[jax.Array, jax.Array, jax.Array]:
+        """The samples the filter's step ``k = 1..N`` takes: the IMU at both ends of the period
+        and the current outputs, ``(imu[:-1], imu[1:], outputs[1:])``."""
+        return self.imu[:-1], self.imu[1:], self.outputs[1:]
 
 
 class NavigationState(eqx.Module):
@@ -395,7 +402,14 @@ def check_navigation_data(data: NavigationData, sensors: NavigationSensors) -> N
     **Raises:** [``ShapeError``][ambient.ShapeError], [``SampleRateError``][ambient.SampleRateError],
     [``NonFiniteError``][ambient.NonFiniteError].
     """
-    w, y, q = data.imu, data.outputs, sensors.num_outputs
+    if not isinstance(data, NavigationData):
+        raise ArgumentTypeError(
+            f"data must be an ambient.estimation.NavigationData (imu, outputs, dt), got "
+            f"{describe(data)}."
+        )
+    w, y = as_real_array("IMU samples", data.imu), as_real_array("output samples", data.outputs)
+    positive_number("data.dt", data.dt)
+    q = sensors.num_outputs
     if w.ndim != 2 or w.shape[1] != 6:
         raise ShapeError(
             f"IMU samples must have shape (N+1, 6) (gyro, then specific force), got "
@@ -429,16 +443,7 @@ def check_navigation_data(data: NavigationData, sensors: NavigationSensors) -> N
 
 @eqx.filter_jit
 def _run(ekf: NavigationEKF, data: NavigationData, x0_hat, P0) -> NavigationEstimates:
-    s0 = ekf.init(x0_hat, P0)
-
-    def record(s):
+    def record(s, _):
         return s.x, ekf.covariance(s), so3.orthogonality_error(ekf.layout.unpack(s.x)["R"])
 
-    def body(s, inputs):
-        s = ekf.step(s, *inputs)
-        return s, record(s)
-
-    _, hist = jax.lax.scan(body, s0, (data.imu[:-1], data.imu[1:], data.outputs[1:]))
-    first = record(s0)
-    xs, P, drift = (jnp.concatenate([f[None], h]) for f, h in zip(first, hist, strict=True))
-    return NavigationEstimates(xs, P, drift)
+    return NavigationEstimates(*scan_run(ekf, data, x0_hat, P0, record))
