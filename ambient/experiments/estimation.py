@@ -13,10 +13,8 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import multiprocessing
 import time
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +24,8 @@ import jax.numpy as jnp
 import numpy as np
 from scipy.stats import chi2
 
+from .._batch.chunks import Chunks
+from .._batch.executors import map_processes
 from .._estimation.base import AbstractAttitudeEstimator, scan_run
 from .._estimation.ekf import AmbientEKF
 from .._estimation.mahony import Mahony
@@ -164,20 +164,20 @@ def run_batch(
     first, NaN when there is one chunk only."""
     n = positive_int("n", n)
     # The largest chunk size <= chunk that divides n: every chunk has one shape.
-    chunk = max(d for d in range(1, min(positive_int("chunk", chunk), n) + 1) if n % d == 0)
+    chunks = Chunks.dividing(n, chunk, name="chunk")
     keys = jax.random.split(random_key(seed, "seed"), n)
 
     draw = _drawer(make_scenario)
     parts, ts = [], None
     elapsed, steps = 0.0, 0
-    for i in range(0, n, chunk):
-        scs = draw(keys[i : i + chunk])
+    for lo, hi in chunks:
+        scs = draw(keys[lo:hi])
         t0 = time.perf_counter()
         out, ts = _one_chunk(estimator, scs)
         parts.append(jax.tree_util.tree_map(np.asarray, out))
-        if i > 0:  # the first chunk pays the compilation
+        if lo > 0:  # the first chunk pays the compilation
             elapsed += time.perf_counter() - t0
-            steps += chunk * (len(ts) - 1)
+            steps += (hi - lo) * (len(ts) - 1)
     sums = {k: np.asarray(sum(p[k] for p in parts)) for k in _SUMS}
     per_run = {k: np.concatenate([p[k] for p in parts]) for k in _PER_RUN}
     return BatchStats(
@@ -262,8 +262,8 @@ def _numpy_runs(make_scenario, keys, chunk: int = 50):
     # The runs' scenarios as NumPy, drawn by the batches' own compiled draw (so an ahrs
     # filter sees the data the JAX estimators see), a chunk of keys at a time.
     draw = _drawer(make_scenario)
-    for i in range(0, len(keys), chunk):
-        scs = jax.tree_util.tree_map(np.asarray, draw(keys[i : i + chunk]))
+    for lo, hi in Chunks.at_most(len(keys), chunk):
+        scs = jax.tree_util.tree_map(np.asarray, draw(keys[lo:hi]))
         for k in range(len(scs.ts)):
             yield jax.tree_util.tree_map(lambda a, k=k: a[k], scs)
 
@@ -287,13 +287,7 @@ def ahrs_runs(
     workers = positive_int("workers", workers)
     keys = jax.random.split(random_key(seed, "seed"), n)
     run = functools.partial(_ahrs_one, which)
-    if workers == 1 or n == 1:
-        outs = [run(sc) for sc in _numpy_runs(make_scenario, keys)]
-    else:
-        # spawn, not fork: this process runs JAX's threads.
-        ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(min(workers, n), mp_context=ctx) as pool:
-            outs = list(pool.map(run, _numpy_runs(make_scenario, keys)))
+    outs = map_processes(run, _numpy_runs(make_scenario, keys), count=n, workers=workers)
     ekf = which == "ahrs_ekf"
 
     def stacked(key):  # (n, N+1); NaN where the filter has no such figure
