@@ -21,7 +21,7 @@ from .._core.system import AbstractSystem
 from .._errors import ArgumentError
 from .._simulation.compile import LEAN_COMPILER_OPTIONS, filter_jit
 from .._simulation.scalarize import FAST_COMPILER_OPTIONS
-from .._simulation.solve import Integrator, solve
+from .._simulation.solve import Integrator, route, solve
 from .._simulation.status import CONVERGED, Bounds, judge, names
 from .chunks import pad_rows
 
@@ -166,21 +166,21 @@ def _solve_chunk(spec: BatchSpec, x0s):
     return eqx.filter_vmap(one, in_axes=axes)(spec.system, spec.controller, x0s)
 
 
-_solve_chunk_jit = eqx.filter_jit(_solve_chunk)
-_solve_chunk_lean_jit = filter_jit(_solve_chunk, LEAN_COMPILER_OPTIONS)
-# Not the lean options: the fast path is chosen for long runs, where XLA's fusion emitters
-# pay for their compilation (benchmarks/README.md, "Fusion emitters on the fast path").
-_solve_chunk_fast_jit = filter_jit(_solve_chunk, FAST_COMPILER_OPTIONS)
+# One compilation of a chunk per compiler of solve.route. Not the lean options on the fast
+# path: it is chosen for long runs, where XLA's fusion emitters pay for their compilation
+# (benchmarks/README.md, "Fusion emitters on the fast path").
+_SOLVE_CHUNK = {
+    "standard": eqx.filter_jit(_solve_chunk),
+    "lean": filter_jit(_solve_chunk, LEAN_COMPILER_OPTIONS),
+    "fast": filter_jit(_solve_chunk, FAST_COMPILER_OPTIONS),
+}
 
 
 def solve_chunk(spec: BatchSpec, x0s) -> dict[str, np.ndarray]:
     """Summaries of the trajectories from ``x0s`` (shape ``(B, n)``), as NumPy arrays with
     leading axis ``B``. Compiles once per chunk size ``B``."""
     x0s = jnp.asarray(x0s, dtype=jnp.float64)
-    if spec.fast:
-        run = _solve_chunk_fast_jit
-    else:  # the lean fixed-step path with its own compiler options (compile.py)
-        run = _solve_chunk_jit if spec.integrator.steps_per_save is None else _solve_chunk_lean_jit
+    run = _SOLVE_CHUNK[route(spec.controller, spec.integrator, spec.fast).compiler]
     out = run(spec, x0s)
     out = {k: np.asarray(v) for k, v in out.items()}
     out["status"] = names(out["status"])  # names as they leave the computation

@@ -26,7 +26,7 @@ from .status import MAX_STEPS, NON_FINITE, SUCCESS, solver_code
 
 class Integrator(eqx.Module):
     """How one closed loop is stepped: the diffrax part of a
-    [``SolveOptions``][ambient.SolveOptions] (``SolveOptions.integrator()``), as a pytree that
+    [``SolveOptions``][ambient.SolveOptions] (``SolveOptions.integrator(ts)``), as a pytree that
     travels into ``jit`` (``dt0`` traced, so runs differing only in ``dt`` share a
     compilation). ``adjoint`` is diffrax's (``None``: ``RecursiveCheckpointAdjoint()``,
     ``log(max_steps)`` checkpoints)."""
@@ -60,6 +60,34 @@ class Solution(NamedTuple):
         """``True`` when diffrax reported success and every saved value is finite."""
         finite = jnp.all(jnp.isfinite(self.xs)) & jnp.all(jnp.isfinite(self.zs))
         return (self.code == SUCCESS) & finite
+
+
+class Route(NamedTuple):
+    """How one closed loop is integrated and compiled (``route``): ``scalarized``, the fast
+    path's transform of its field (``scalarize.py``, falling back to the standard field at
+    trace time when a primitive has no scalar rule); ``lean``, fixed steps on the save grid as
+    a scan of solver steps (``fixed_step.py``) instead of ``diffeqsolve``; ``compiler``, the
+    XLA options of the compilation that holds it: ``"fast"``, ``"lean"`` or ``"standard"``."""
+
+    scalarized: bool
+    lean: bool
+    compiler: str
+
+
+def route(controller: AbstractController, integrator: Integrator, fast: bool) -> Route:
+    """The one rule by which a closed loop's path is chosen, for ``solve`` and every chunk.
+
+    A sampled controller is integrated by ``diffeqsolve`` on its sample clock
+    (``sampled.py``): never scalarized, never lean. Otherwise ``fast`` (a batch's ``fast=``,
+    [``simulate_batch``][ambient.simulate_batch]'s default from ``fixed_step.default_fast``)
+    scalarizes, and a fixed step on the save grid (``integrator.steps_per_save``, decided once
+    by ``SolveOptions.integrator``) takes the lean scan. The compilation takes the fast path's
+    options whenever ``fast`` is asked, else the lean path's on the grid, else XLA's own.
+    """
+    sampled = sample_period(controller) is not None
+    on_grid = integrator.steps_per_save is not None
+    compiler = "fast" if fast else ("lean" if on_grid else "standard")
+    return Route(fast and not sampled, on_grid and not sampled, compiler)
 
 
 def closed_loop_field(system: AbstractSystem, controller: AbstractController) -> Callable:
@@ -100,15 +128,16 @@ def solve(
     fixed step that divides its period.
     """
     check_sampling(controller, integrator.stepsize_controller, integrator.dt0)
-    if scalarized and sample_period(controller) is None:
+    path = route(controller, integrator, scalarized)
+    if path.scalarized:
         try:
             return integrate(system, controller, x0, ts, integrator, True)
         except _scalarize.Unsupported as e:
             _scalarize.warn_fallback(str(e))
     # The lean path's own compiler options apply at the top level; inside a caller's trace
     # (a chunk, a cost) the caller's compilation sets them.
-    top = integrator.steps_per_save is not None and not isinstance(x0, jax.core.Tracer)
-    run = _integrate_lean_jit if top and sample_period(controller) is None else _integrate_jit
+    top = path.lean and not isinstance(x0, jax.core.Tracer)
+    run = _integrate_lean_jit if top else _integrate_jit
     return run(system, controller, x0, ts, integrator, False)
 
 
@@ -117,6 +146,7 @@ def integrate(system, controller, x0, ts, integrator: Integrator, scalarized: bo
     ``integrator.steps_per_save`` is set, else ``diffeqsolve``), without ``solve``'s choice
     of path or its fallback; raises ``scalarize.Unsupported`` when ``scalarized`` fails."""
     n = x0.shape[0]
+    path = route(controller, integrator, scalarized)
     system = system.prepare()  # derived quantities from the fields as traced here
     field = closed_loop_field(system, controller)
     z0 = controller.init_state()
@@ -134,10 +164,9 @@ def integrate(system, controller, x0, ts, integrator: Integrator, scalarized: bo
         term, y_init, stack = _scalarize.scalarized_term(field, y0, ts.dtype)
     else:
         term, y_init, stack = diffrax.ODETerm(lambda t, y, args: field(t, y)), y0, _same
-    if integrator.steps_per_save is not None and solver is integrator.solver:  # not sampled
-        ys, n_steps = _fixed_step.integrate(
-            term, integrator.solver, ts, integrator.dt0, y_init, integrator.steps_per_save
-        )
+    k = integrator.steps_per_save
+    if path.lean and k is not None:  # (path.lean implies k; the test is mypy's)
+        ys, n_steps = _fixed_step.integrate(term, integrator.solver, ts, integrator.dt0, y_init, k)
         nan = jnp.asarray(jnp.nan, dtype=ts.dtype)
         return _solution(controller, ts, stack(ys), n, jnp.asarray(SUCCESS), n_steps, nan)
     adjoint = integrator.adjoint
