@@ -18,7 +18,7 @@ import time
 
 from ambient.experiments import estimation as E
 
-COLUMNS = {E._large_error_label(a, z): (a, z) for z in (False, True) for a in E.LARGE_ERRORS}
+COLUMNS = {E.large_error_label(a, z): (a, z) for z in (False, True) for a in E.LARGE_ERRORS}
 FILTERS = ("ahrs_mahony", "ahrs_ekf")
 
 
@@ -26,7 +26,7 @@ def cell(which: str, angle, noise: bool, n: int, workers: int) -> dict:
     make = functools.partial(E.large_error_scenario, angle_deg=angle, noise=noise, duration=100.0)
     t = time.time()
     r = E.ahrs_runs(which, make, n, seed=2, workers=workers)
-    return {"n": n, "seed": 2, **E._convergence(r), "seconds": time.time() - t}
+    return {"n": n, "seed": 2, **E.convergence(r), "seconds": time.time() - t}
 
 
 def main() -> None:

@@ -332,7 +332,8 @@ def test_no_subclass_overrides_a_concrete_member(base):
 def test_no_private_name_is_imported_across_modules():
     # A private module (ambient._cache) may be imported; a private name inside one may not.
     offenders = []
-    for path in [*ROOT.rglob("*.py"), *ROOT.parent.joinpath("tests").rglob("*.py")]:
+    outside = [ROOT.parent.joinpath(d).rglob("*.py") for d in ("tests", "benchmarks")]
+    for path in [*ROOT.rglob("*.py"), *(p for files in outside for p in files)]:
         name = _module_name(path) if ROOT in path.parents else path.stem
         package = name if path.name == "__init__.py" else name.rpartition(".")[0]
         for node in ast.walk(ast.parse(path.read_text())):
@@ -345,4 +346,23 @@ def test_no_private_name_is_imported_across_modules():
                 private = alias.name.startswith("_") and not alias.name.startswith("__")
                 if private and f"{mod}.{alias.name}" not in MODULES:
                     offenders.append(f"{path.relative_to(ROOT.parent)}: {mod}.{alias.name}")
+    assert offenders == []
+
+
+def test_benchmarks_use_no_private_helper_of_the_library():
+    # A benchmark measures what users call: E._helper of an imported ambient module is not.
+    offenders = []
+    for path in ROOT.parent.joinpath("benchmarks").rglob("*.py"):
+        tree = ast.parse(path.read_text())
+        aliases: set[str] = set()
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("ambient"):
+                aliases |= {a.asname or a.name for a in node.names}
+            elif isinstance(node, ast.Import):
+                aliases |= {a.asname or a.name for a in node.names if a.name.startswith("ambient")}
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name):
+                private = node.attr.startswith("_") and not node.attr.startswith("__")
+                if private and node.value.id in aliases:
+                    offenders.append(f"{path.name}: {ast.unparse(node)}")
     assert offenders == []

@@ -332,12 +332,12 @@ def _rms_deg(x) -> float:
     return float(np.rad2deg(np.sqrt(np.mean(np.asarray(x) ** 2))))
 
 
-def _large_error_label(angle: float | None, noise: bool) -> str:
+def large_error_label(angle: float | None, noise: bool) -> str:
     """A large-error column's key: ``"30_noise"``, ..., ``"haar_clean"`` (``angle`` None)."""
     return f"{'haar' if angle is None else int(angle)}_{'noise' if noise else 'clean'}"
 
 
-def _convergence(per_run) -> dict[str, float]:
+def convergence(per_run) -> dict[str, float]:
     """A large-error cell from its runs' ``final`` and ``t_conv``: the fraction converged and
     the median and 90th percentile of the convergence time (s, inf: never)."""
     return {
@@ -351,7 +351,7 @@ def _large_errors(est, fns, n_large: int, seed: int, chunk: int) -> dict:
     out = {}
     for (angle, noise), fn in fns.items():
         st = run_batch(est, fn, n_large, seed=seed + 2, chunk=min(chunk, n_large))
-        out[_large_error_label(angle, noise)] = _convergence(st.per_run)
+        out[large_error_label(angle, noise)] = convergence(st.per_run)
     return out
 
 
