@@ -203,20 +203,12 @@ def test_no_import_circle_anywhere_lazy_imports_included():
 NAMESPACES = {"ambient", "ambient.rigid_body", "ambient.spherical_pendulum", "ambient.__main__"}
 
 
-def test_no_module_imports_the_package_root():
+@pytest.mark.parametrize("lazy", [False, True], ids=["at import time", "lazy imports too"])
+def test_no_module_imports_the_package_root(lazy):
     offenders = [
         name
         for name, path in MODULES.items()
-        if name not in NAMESPACES and "ambient" in _imports(name, path, lazy=False)
-    ]
-    assert offenders == []
-
-
-def test_lazy_imports_do_not_reach_the_root_either():
-    offenders = [
-        name
-        for name, path in MODULES.items()
-        if name not in NAMESPACES and "ambient" in _imports(name, path, lazy=True)
+        if name not in NAMESPACES and "ambient" in _imports(name, path, lazy=lazy)
     ]
     assert offenders == []
 
