@@ -10,6 +10,7 @@ import os
 from pathlib import Path
 
 import hypothesis.strategies as st
+import jax.numpy as jnp
 import numpy as np
 from hypothesis import HealthCheck, settings
 from scipy.spatial.transform import Rotation
@@ -84,3 +85,32 @@ def assert_close(actual, desired, *, atol: float = 1e-14, rtol: float = 0.0) -> 
     """``assert_allclose`` with an absolute tolerance by default (NumPy's rtol=1e-7 hides
     errors in entries of size one)."""
     np.testing.assert_allclose(np.asarray(actual), np.asarray(desired), rtol=rtol, atol=atol)
+
+
+class FlatSystem(ambient.AbstractSystem):
+    """A test model on R^n with nothing but its dynamics: unconstrained, the standard
+    metrics, no input metrics, no state bounds, no input limits, nothing derived. Subclasses
+    give ``state_dim``, ``input_dim`` and ``dynamics``."""
+
+    @property
+    def layout(self):
+        return ambient.StateLayout.flat(self.state_dim)
+
+    @property
+    def manifold(self):
+        return ambient.Unconstrained()
+
+    def metrics(self, x, x_ref):
+        return self.standard_metrics(x, x_ref)
+
+    def input_metrics(self, x, u):
+        return {}
+
+    def state_margin(self, x, x_ref):
+        return jnp.inf
+
+    def input_excess(self, x, u):
+        return jnp.zeros(())
+
+    def prepare(self):
+        return self

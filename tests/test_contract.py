@@ -14,6 +14,7 @@ import jax.numpy as jnp
 import matplotlib
 import numpy as np
 import pytest
+from conftest import FlatSystem
 from scipy.spatial.transform import Rotation
 
 import ambient
@@ -270,37 +271,14 @@ def test_torque_body_names_k_e_when_not_stabilizable():
         ambient.lqr(lin, np.eye(12), np.eye(3))
 
 
-class DoubleIntegrator(ambient.AbstractSystem):
+class DoubleIntegrator(FlatSystem):
     """Unconstrained: R^2 with ``d/dt (p, v) = (v, u)``; its manifold is all of R^2."""
 
     state_dim: int = eqx.field(static=True, default=2)
     input_dim: int = eqx.field(static=True, default=1)
 
-    @property
-    def layout(self):
-        return ambient.StateLayout.flat(2)
-
-    @property
-    def manifold(self):
-        return ambient.Unconstrained()
-
     def dynamics(self, x, u):
         return jnp.array([x[1], u[0]])
-
-    def metrics(self, x, x_ref):
-        return self.standard_metrics(x, x_ref)
-
-    def input_metrics(self, x, u):
-        return {}
-
-    def state_margin(self, x, x_ref):
-        return jnp.inf
-
-    def prepare(self):
-        return self
-
-    def input_excess(self, x, u):
-        return jnp.zeros(())
 
 
 def test_an_unconstrained_system_has_no_constraint_term():

@@ -11,6 +11,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import FlatSystem
 
 import ambient
 
@@ -30,37 +31,14 @@ SPANS = {
 X0S = np.array([[1.0, 0.0], [-0.5, 0.0]])
 
 
-class Ramp(ambient.AbstractSystem):
+class Ramp(FlatSystem):
     """``x' = u`` on R^2."""
 
     state_dim: int = eqx.field(static=True, default=2)
     input_dim: int = eqx.field(static=True, default=2)
 
-    @property
-    def layout(self):
-        return ambient.StateLayout.flat(2)
-
-    @property
-    def manifold(self):
-        return ambient.Unconstrained()
-
     def dynamics(self, x, u):
         return u
-
-    def metrics(self, x, x_ref):
-        return self.standard_metrics(x, x_ref)
-
-    def input_metrics(self, x, u):
-        return {}
-
-    def state_margin(self, x, x_ref):
-        return jnp.inf
-
-    def prepare(self):
-        return self
-
-    def input_excess(self, x, u):
-        return jnp.zeros(())
 
 
 class Counter(ambient.AbstractSampledController):
