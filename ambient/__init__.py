@@ -95,6 +95,13 @@ from ._errors import UnknownKeyError as UnknownKeyError
 from ._errors import UnsafeCacheError as UnsafeCacheError
 from ._errors import UnstableStepError as UnstableStepError
 
+# manifolds (one module each: ambient.so3, ambient.sphere) and their samplers
+from ._manifolds import so3 as so3
+from ._manifolds import sphere as sphere
+from ._manifolds.sampling import sample_ball as sample_ball
+from ._manifolds.sampling import sample_rotations as sample_rotations
+from ._manifolds.so3_constraint import SO3Constraint as SO3Constraint
+
 # simulation
 from ._simulation.options import SolveOptions as SolveOptions
 from ._simulation.scalarize import enable_multi_output_fusion as enable_multi_output_fusion
@@ -115,13 +122,8 @@ from ._tune.tune import Parametrization as Parametrization
 from ._tune.tune import TuneResult as TuneResult
 from ._tune.tune import tune as tune
 
-# interop, manifolds and models
+# interop with python-control
 from .interop.python_control import from_statespace as from_statespace
 from .interop.python_control import to_statespace as to_statespace
-from .manifolds import so3 as so3
-from .manifolds import sphere as sphere
-from .manifolds.sampling import sample_ball as sample_ball
-from .manifolds.sampling import sample_rotations as sample_rotations
-from .manifolds.so3_constraint import SO3Constraint as SO3Constraint
 
 __version__ = "0.1.0"

@@ -10,7 +10,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 import ambient
-from ambient.manifolds import so3
+from ambient import so3
 
 
 def rigid_X(x, u):

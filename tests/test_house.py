@@ -12,6 +12,7 @@ import ast
 import importlib
 import inspect
 import pathlib
+import pkgutil
 import re
 import types
 
@@ -246,6 +247,28 @@ def test_every_model_is_a_package_with_no_second_path():
         importlib.import_module("ambient.models")
 
 
+@pytest.mark.parametrize("pkg", MODELS)
+def test_a_model_package_has_no_public_submodule(pkg):
+    # A model's names have one path, the package's (ambient.rigid_body.RigidBody), and no
+    # second one through a public module inside it: every module there is private.
+    module = getattr(ambient, pkg)
+    found = sorted(m.name for m in pkgutil.iter_modules(module.__path__))
+    assert found, pkg
+    assert [n for n in found if not n.startswith("_")] == [], f"public modules of ambient.{pkg}"
+
+
+def test_a_manifold_has_one_public_path():
+    # ambient.so3 and ambient.sphere, and no second path through the package that holds
+    # them: that package is private. (Read from the folder, not by importing: an editable
+    # install of another checkout would answer the import.)
+    assert {"so3", "sphere"} <= {n for n in dir(ambient) if not n.startswith("_")}
+    holder = ambient.so3.__name__.rpartition(".")[0]
+    assert holder.rpartition(".")[2].startswith("_"), holder
+    assert ambient.sphere.__name__.rpartition(".")[0] == holder
+    top = {m.name for m in pkgutil.iter_modules(ambient.__path__)}
+    assert not {n for n in top if "manifold" in n and not n.startswith("_")}
+
+
 def _public_namespaces() -> dict[str, types.ModuleType]:
     out = {
         "ambient": ambient,
@@ -271,7 +294,7 @@ def test_a_models_names_are_exported_by_its_package_only(pkg):
     assert own
     for n in own.values():
         obj = getattr(module, n)
-        assert obj.__module__.startswith(f"ambient.{pkg}."), (n, obj.__module__)
+        assert obj.__module__.startswith(f"ambient.{pkg}._"), (n, obj.__module__)
     for ns_name, ns in _public_namespaces().items():
         if ns_name == f"ambient.{pkg}":
             continue

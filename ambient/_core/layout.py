@@ -17,8 +17,8 @@ import jax
 import jax.numpy as jnp
 
 from .._errors import ArgumentError, ArgumentTypeError, ShapeError, UnknownKeyError
+from .._manifolds import so3, sphere
 from .._validate import check_shape, shape_str
-from ..manifolds import so3, sphere
 
 
 def safe_norm(v) -> jax.Array:

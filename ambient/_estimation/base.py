@@ -20,8 +20,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._errors import CovarianceError
+from .._manifolds import so3
 from .._validate import is_concrete
-from ..manifolds import so3
 from .sensors import SensorData, SensorModel, check_initial_estimate, check_sensor_data
 
 DEFAULT_P0_STD = float(np.deg2rad(10.0))

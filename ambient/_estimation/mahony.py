@@ -7,8 +7,8 @@ import equinox as eqx
 import jax.numpy as jnp
 
 from .._errors import ArgumentTypeError, GainConditionError, ShapeError
+from .._manifolds import so3
 from .._validate import check_bool, describe, positive_number
-from ..manifolds import so3
 from .base import AbstractAttitudeEstimator, EstimatorState
 from .sensors import SensorModel, check_sensor_model
 

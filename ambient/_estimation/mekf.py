@@ -10,8 +10,8 @@ import jax
 import jax.numpy as jnp
 
 from .._linalg import spd_solve
+from .._manifolds import so3
 from .._validate import check_bool
-from ..manifolds import so3
 from .base import (
     AbstractAttitudeEstimator,
     EstimatorState,

@@ -41,6 +41,8 @@ import numpy as np
 from .._core.layout import Component, StateLayout
 from .._errors import ArgumentTypeError, NonFiniteError, SampleRateError, ShapeError
 from .._linalg import spd_solve
+from .._manifolds import so3
+from .._manifolds.so3_constraint import SO3Constraint, check_gain
 from .._simulation.solvers import RK4
 from .._validate import (
     as_real_array,
@@ -54,8 +56,6 @@ from .._validate import (
     shape_str,
     standard_deviation,
 )
-from ..manifolds import so3
-from ..manifolds.so3_constraint import SO3Constraint, check_gain
 from .base import check_measurement_noise, direction_noise, joseph_update, scan_run
 from .ekf import correction_flow, tangent_basis
 from .process import AbstractProcess

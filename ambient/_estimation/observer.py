@@ -16,9 +16,9 @@ from .._design.linearize import linearize
 from .._design.lqr import lqr
 from .._design.place import place
 from .._errors import NotStabilizableError
+from .._manifolds import so3
 from .._simulation.solvers import RK4
 from .._validate import standard_deviation
-from ..manifolds import so3
 from .base import AbstractAttitudeEstimator, EstimatorState
 from .process import AttitudeErrorSystem, AttitudeKinematics
 from .sensors import SensorModel, check_sensor_model

@@ -35,8 +35,8 @@ from .._core.controller import AbstractController, AbstractSampledController
 from .._core.layout import StateLayout
 from .._core.system import AbstractSystem
 from .._errors import ArgumentError, ArgumentTypeError, SampleRateError, ShapeError
+from .._manifolds import so3
 from .._validate import describe, positive_number, random_key, shape_str
-from ..manifolds import so3
 from .base import DEFAULT_P0_STD, AbstractAttitudeEstimator, EstimatorState
 from .navigation import NavigationEKF, NavigationSensors, NavigationState
 from .sensors import SensorModel, check_initial_estimate, direction_samples

@@ -18,9 +18,9 @@ import jax.numpy as jnp
 
 from .._core.layout import Component, StateLayout
 from .._core.system import AbstractSystem
+from .._manifolds import so3
+from .._manifolds.so3_constraint import SO3Constraint, check_gain
 from .._validate import check_bool, check_shape
-from ..manifolds import so3
-from ..manifolds.so3_constraint import SO3Constraint, check_gain
 
 
 def _layout(bias: bool) -> StateLayout:

@@ -22,6 +22,7 @@ from .._errors import (
     SampleRateError,
     ShapeError,
 )
+from .._manifolds import so3
 from .._validate import (
     as_real_array,
     check_finite,
@@ -31,7 +32,6 @@ from .._validate import (
     shape_str,
     standard_deviation,
 )
-from ..manifolds import so3
 
 BIAS_MODELS = ("zero", "constant", "random_walk")
 

@@ -19,6 +19,7 @@ import numpy as np
 
 from .._errors import ArgumentError
 from .._estimation.sensors import SensorData, SensorModel, check_sensor_model, measure
+from .._manifolds import so3
 from .._validate import (
     check_bool,
     check_shape,
@@ -28,7 +29,6 @@ from .._validate import (
     random_key,
     standard_deviation,
 )
-from ..manifolds import so3
 
 DEG = float(np.pi / 180.0)
 INITIAL_MODES = ("gaussian", "angle", "haar")

@@ -34,8 +34,8 @@ from .._estimation.observer import AmbientObserver
 from .._estimation.sensors import SensorModel, check_sensor_data
 from .._files import writing
 from .._linalg import polar3, spd_solve
+from .._manifolds import so3
 from .._validate import positive_int, random_key
-from ..manifolds import so3
 from .attitude_scenarios import (
     DEG,
     Scenario,

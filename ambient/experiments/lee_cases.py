@@ -23,13 +23,13 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._errors import ArgumentError
+from .._manifolds import so3
 from .._simulation.simulate import simulate
 from .._simulation.trajectory import Trajectory
-from ..manifolds import so3
-from ..quadrotor.design import default_weights, hover_lqr, tracking_tvlqr
-from ..quadrotor.lee import LeeController
-from ..quadrotor.model import Quadrotor, pack_state
-from ..quadrotor.reference import FlatReference, hover_reference, lee_case1_reference
+from ..quadrotor._design import default_weights, hover_lqr, tracking_tvlqr
+from ..quadrotor._lee import LeeController
+from ..quadrotor._model import Quadrotor, pack_state
+from ..quadrotor._reference import FlatReference, hover_reference, lee_case1_reference
 
 #: Save grid of both cases: ``t = 0, 0.01, ..., 10``.
 LEE_TS = np.linspace(0.0, 10.0, 1001)

@@ -60,15 +60,15 @@ from .._batch.result import BatchResult
 from .._batch.sweep import simulate_batch
 from .._core.controller import AbstractController
 from .._errors import ArgumentError, UnknownKeyError
+from .._manifolds.sampling import sample_ball, sample_rotations
 from .._simulation.fixed_step import step_count
 from .._simulation.solvers import RK4
 from .._simulation.status import Status
 from .._validate import positive_int, positive_number, random_key
-from ..manifolds.sampling import sample_ball, sample_rotations
-from ..quadrotor.design import hover_lqi, hover_lqr, tracking_tvlqr
-from ..quadrotor.lee import LeeController
-from ..quadrotor.model import GRAVITY, LAYOUT, LEE_INERTIA, LEE_MASS, Quadrotor, pack_state
-from ..quadrotor.reference import hover_reference
+from ..quadrotor._design import hover_lqi, hover_lqr, tracking_tvlqr
+from ..quadrotor._lee import LeeController
+from ..quadrotor._model import GRAVITY, LAYOUT, LEE_INERTIA, LEE_MASS, Quadrotor, pack_state
+from ..quadrotor._reference import hover_reference
 from .lee_cases import TVLQR_HORIZON
 
 T1 = 10.0

@@ -33,9 +33,9 @@ from ..estimation import (
     NavigationFeedback,
     OutputFeedback,
 )
-from ..quadrotor.sensing import mocap_sensors, navigation_ekf
-from ..rigid_body.sampling import sample_states
-from ..rigid_body.tuning import PDGains
+from ..quadrotor._sensing import mocap_sensors, navigation_ekf
+from ..rigid_body._sampling import sample_states
+from ..rigid_body._tuning import PDGains
 from .attitude_scenarios import benchmark_sensors
 from .montecarlo import ANGLE_BINS, recovered_by_angle
 from .paper import stabilization_setup

@@ -9,13 +9,13 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
+from .._manifolds import so3
 from .._simulation.simulate import simulate
 from .._simulation.solvers import RK4
 from .._simulation.trajectory import Trajectory
-from ..manifolds import so3
-from ..rigid_body.control import PDStabilizer, TorqueFree, TrackingPDCrossTerm
-from ..rigid_body.model import RigidBody, pack_state
-from ..rigid_body.reference import paper_reference
+from ..rigid_body._control import PDStabilizer, TorqueFree, TrackingPDCrossTerm
+from ..rigid_body._model import RigidBody, pack_state
+from ..rigid_body._reference import paper_reference
 
 #: Save grid of both paper figures: t = 0, 0.01, ..., 10.
 PAPER_TS = np.linspace(0.0, 10.0, 1001)

@@ -30,11 +30,11 @@ from .._simulation.solvers import RK4
 from .._tune.cost import MonteCarloCost, QuadraticCost
 from .._tune.tune import tune
 from .._validate import positive_int
-from ..quadrotor.design import default_weights, hover_lqr
-from ..quadrotor.lee import LeeController
-from ..quadrotor.model import Quadrotor
-from ..quadrotor.reference import hover_reference
-from ..quadrotor.tuning import HoverLQRWeights, LeeGains
+from ..quadrotor._design import default_weights, hover_lqr
+from ..quadrotor._lee import LeeController
+from ..quadrotor._model import Quadrotor
+from ..quadrotor._reference import hover_reference
+from ..quadrotor._tuning import HoverLQRWeights, LeeGains
 from .montecarlo import RECOVERED_ON, THRESHOLD, paired_comparison, sample_initial_states
 
 

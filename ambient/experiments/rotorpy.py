@@ -47,11 +47,11 @@ import numpy as np
 from .._design.feedback import TimeVaryingStateFeedback
 from .._design.linearize import linearize
 from .._design.lqr import lqr
+from .._manifolds import so3
 from .._validate import check_choice, positive_number
-from ..manifolds import so3
-from ..quadrotor.design import default_weights, tracking_tvlqr
-from ..quadrotor.lee import LeeController
-from ..quadrotor.model import hover_state
+from ..quadrotor._design import default_weights, tracking_tvlqr
+from ..quadrotor._lee import LeeController
+from ..quadrotor._model import hover_state
 
 #: The columns of ``rotorpy.csv``.
 CSV_HEADER = "vehicle,trajectory,wind,controller,rms_err_x,max_err_x,rms_err_R_deg,saturated_fraction,status"

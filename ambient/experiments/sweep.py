@@ -21,10 +21,10 @@ import numpy as np
 from .._errors import ArgumentError, ArgumentTypeError, FileAccessError
 from .._files import writing
 from .._validate import require
-from ..rigid_body import control as rb
-from ..rigid_body.model import RigidBody
-from ..rigid_body.reference import paper_reference
-from ..rigid_body.sampling import sample_initial_state
+from ..rigid_body import _control as rb
+from ..rigid_body._model import RigidBody
+from ..rigid_body._reference import paper_reference
+from ..rigid_body._sampling import sample_initial_state
 
 _PAPER_R0 = np.diag([-1.0, -1.0, 1.0])
 

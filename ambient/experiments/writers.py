@@ -16,8 +16,8 @@ import numpy as np
 
 from .._files import writing
 from .._simulation.simulate import simulate
-from ..quadrotor.design import hover_linearization
-from ..quadrotor.model import Quadrotor
+from ..quadrotor._design import hover_linearization
+from ..quadrotor._model import Quadrotor
 from .estimation import estimation_study, plot_estimation, write_csv
 from .lee_cases import LEE_TS, ambient_controller, case_reference, run_case
 from .montecarlo import (

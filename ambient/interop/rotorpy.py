@@ -64,8 +64,8 @@ from .._errors import (
 )
 from .._simulation.status import Status
 from .._validate import concrete_matrix, positive_number, require
-from ..quadrotor.model import GRAVITY, Quadrotor, pack_state, unpack_state
-from ..quadrotor.reference import FlatReference
+from ..quadrotor._model import GRAVITY, Quadrotor, pack_state, unpack_state
+from ..quadrotor._reference import FlatReference
 
 #: ``diag(1, -1, -1)``: ``rotorpy``'s z-up world and body frames to Lee's z-down ones (and
 #: back: ``P`` is its own inverse).

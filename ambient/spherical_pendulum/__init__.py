@@ -5,8 +5,8 @@ A state is ``(q, dq)``, shape ``(6,)``; [``system``][ambient.spherical_pendulum.
 modified ambient system.
 """
 
-from .model import LAYOUT as LAYOUT
-from .model import constraint as constraint
-from .model import pack_state as pack_state
-from .model import system as system
-from .model import upright_state as upright_state
+from ._model import LAYOUT as LAYOUT
+from ._model import constraint as constraint
+from ._model import pack_state as pack_state
+from ._model import system as system
+from ._model import upright_state as upright_state

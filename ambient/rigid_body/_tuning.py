@@ -40,7 +40,7 @@ from .._tune.tune import (
     spd_inverse,
 )
 from .._validate import positive_number
-from .control import check_kp_kd, pd_gains, pid_gains, tracking_epsilon_bound
+from ._control import check_kp_kd, pd_gains, pid_gains, tracking_epsilon_bound
 
 
 def epsilon_bound(k_P, K_D) -> jax.Array:

@@ -11,6 +11,7 @@ import numpy as np
 
 from .._design.continuity import check_continuity
 from .._errors import ArgumentTypeError, ReferenceTrajectoryError, ShapeError
+from .._manifolds import so3
 from .._validate import (
     as_real_array,
     check_finite,
@@ -20,8 +21,7 @@ from .._validate import (
     tolerance,
     worst_violation,
 )
-from ..manifolds import so3
-from .model import LAYOUT, pack_state
+from ._model import LAYOUT, pack_state
 
 #: The times at which tracking controllers check their reference by default.
 DEFAULT_CHECK_TS = np.linspace(0.0, 10.0, 101)

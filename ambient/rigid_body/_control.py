@@ -28,6 +28,7 @@ import numpy as np
 from .._core.controller import AbstractController, AbstractStaticController
 from .._errors import ArgumentTypeError, GainConditionError
 from .._linalg import solve3
+from .._manifolds import so3
 from .._validate import (
     check_hurwitz,
     check_symmetric_positive_definite,
@@ -36,9 +37,8 @@ from .._validate import (
     gain_matrix,
     real_scalar,
 )
-from ..manifolds import so3
-from .model import gyroscopic, pack_state, unpack_state
-from .reference import DEFAULT_CHECK_TS, RigidBodyReference, constant_reference
+from ._model import gyroscopic, pack_state, unpack_state
+from ._reference import DEFAULT_CHECK_TS, RigidBodyReference, constant_reference
 
 
 def pd_matrix(K_P, K_D) -> np.ndarray:

@@ -24,9 +24,9 @@ import numpy as np
 
 from .._design.linearize import TrajectoryLinearization, linearize_along
 from .._errors import ArgumentTypeError, ShapeError
+from .._manifolds import so3
 from .._validate import as_real_array, concrete_matrix, finite_number, shape_str
-from ..manifolds import so3
-from .model import E3, Quadrotor, pack_state
+from ._model import E3, Quadrotor, pack_state
 
 
 def _time(t) -> jax.Array:

@@ -13,6 +13,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._errors import ArgumentError
+from .._manifolds import so3
+from .._manifolds.sampling import sample_ball, sample_rotations
 from .._validate import (
     as_real_array,
     check_bool,
@@ -22,8 +24,6 @@ from .._validate import (
     positive_number,
     random_key,
 )
-from ..manifolds import so3
-from ..manifolds.sampling import sample_ball, sample_rotations
 
 
 @functools.partial(jax.jit, static_argnums=1)

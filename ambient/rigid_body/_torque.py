@@ -18,7 +18,7 @@ import numpy as np
 from .._core.controller import AbstractController
 from .._errors import ArgumentTypeError
 from .._validate import check_symmetric_positive_definite, concrete_matrix
-from .model import AbstractRigidBody, gyroscopic, inertia_and_gain, unpack_state
+from ._model import AbstractRigidBody, gyroscopic, inertia_and_gain, unpack_state
 
 
 class TorqueRigidBody(AbstractRigidBody):

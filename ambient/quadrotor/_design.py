@@ -33,8 +33,8 @@ from .._design.lqr import lqr
 from .._design.tvlqr import tvlqr
 from .._errors import ArgumentTypeError
 from .._validate import describe, positive_int, positive_number, time_span
-from .model import LAYOUT, Quadrotor, hover_state
-from .reference import FlatReference
+from ._model import LAYOUT, Quadrotor, hover_state
+from ._reference import FlatReference
 
 
 def _check_quadrotor(quadrotor) -> Quadrotor:

@@ -26,10 +26,10 @@ import numpy as np
 from .._core.controller import AbstractExplainingController, AbstractStaticController
 from .._design.continuity import check_continuity
 from .._errors import ArgumentTypeError, GainConditionError
+from .._manifolds import so3
 from .._validate import positive_number
-from ..manifolds import so3
-from .model import E3, LAYOUT, Quadrotor, attitude_error, unpack_state
-from .reference import FlatReference, frame_from_thrust_axis
+from ._model import E3, LAYOUT, Quadrotor, attitude_error, unpack_state
+from ._reference import FlatReference, frame_from_thrust_axis
 
 #: Where the reference is checked for jumps by default: ``t = 0, 0.1, ..., 10``.
 _CHECK_TS = np.linspace(0.0, 10.0, 101)

@@ -22,9 +22,9 @@ import numpy as np
 from .._design.checks import weight_matrix
 from .._errors import ArgumentTypeError, GainConditionError, ShapeError
 from .._tune.tune import Parametrization, check_hurwitz, state_feedback, with_lqr_gain
-from .design import default_weights, hover_linearization
-from .lee import LeeController
-from .model import Quadrotor
+from ._design import default_weights, hover_linearization
+from ._lee import LeeController
+from ._model import Quadrotor
 
 _LEE_GAINS = ("k_x", "k_v", "k_R", "k_Omega")
 

@@ -20,13 +20,13 @@ import numpy as np
 from .._core.layout import Component, StateLayout, safe_norm
 from .._core.system import AbstractSystem
 from .._linalg import solve3
+from .._manifolds import so3
+from .._manifolds.so3_constraint import SO3Constraint, check_gain
 from .._validate import (
     check_shape,
     check_symmetric_positive_definite,
     concrete_matrix,
 )
-from ..manifolds import so3
-from ..manifolds.so3_constraint import SO3Constraint, check_gain
 
 #: ``(R (3, 3), Omega (3,))``: the rigid body's state layout.
 LAYOUT = StateLayout((Component.rotation("R"), Component.euclidean("Omega", 3)))

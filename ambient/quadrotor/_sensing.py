@@ -17,7 +17,7 @@ import numpy as np
 from .._errors import ArgumentTypeError
 from .._validate import describe, standard_deviation
 from ..estimation import NavigationEKF, NavigationSensors, SensorModel
-from .model import E3, Quadrotor
+from ._model import E3, Quadrotor
 
 #: The magnetic field's direction in Lee's frame (``e1`` north, ``e3`` down): 60 degrees below
 #: the horizon (mid-latitudes), unit norm.

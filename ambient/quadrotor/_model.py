@@ -30,14 +30,14 @@ from .. import _linalg
 from .._core.layout import Component, StateLayout, safe_norm
 from .._core.system import AbstractSystem
 from .._errors import ArgumentError
+from .._manifolds import so3
+from .._manifolds.so3_constraint import SO3Constraint, check_gain
 from .._validate import (
     check_shape,
     check_symmetric_positive_definite,
     concrete_matrix,
     positive_number,
 )
-from ..manifolds import so3
-from ..manifolds.so3_constraint import SO3Constraint, check_gain
 
 #: ``(x (3,), v (3,), R (3, 3), Omega (3,))``: the quadrotor's state layout.
 LAYOUT = StateLayout(
