@@ -222,6 +222,20 @@ def test_lazy_imports_do_not_reach_the_root_either():
     assert offenders == []
 
 
+def test_the_core_imports_no_manifold():
+    # _core is the bottom of the house: the contract and the layout know no manifold. A
+    # component carries its distance; the manifolds' modules build theirs (so3.component).
+    manifolds = ambient.so3.__name__.rpartition(".")[0]
+    assert manifolds in MODULES
+    offenders = {
+        name: sorted(m for m in _imports(name, path, lazy=True) if m.startswith(manifolds))
+        for name, path in MODULES.items()
+        if name.startswith("ambient._core")
+    }
+    assert any(name.startswith("ambient._core.") for name in offenders)
+    assert {n: m for n, m in offenders.items() if m} == {}
+
+
 def test_the_circle_search_finds_a_circle():
     assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": set()}) == [["a", "b", "c", "a"]]
     assert _cycles({"a": {"b"}, "b": set()}) == []

@@ -5,6 +5,10 @@ A state of an ambient system is one flat array of shape ``(n,)``. Its layout nam
 lives in the flat array (row-major), and how to measure the distance between two values of a
 piece on its manifold. Plots, CSV headers, reports and the default distance of a system read
 the layout; nothing in generic code slices a state by hand.
+
+The layout knows no manifold: a component carries its distance, and the manifolds' modules
+build the components that live on them ([``so3.component``][ambient.so3.component],
+[``sphere.component``][ambient.sphere.component]).
 """
 
 from __future__ import annotations
@@ -17,7 +21,6 @@ import jax
 import jax.numpy as jnp
 
 from .._errors import ArgumentError, ArgumentTypeError, ShapeError, UnknownKeyError
-from .._manifolds import so3, sphere
 from .._validate import check_shape, shape_str
 
 
@@ -30,15 +33,6 @@ def safe_norm(v) -> jax.Array:
 
 def _euclidean(a, b) -> jax.Array:
     return safe_norm(a - b)
-
-
-def _geodesic_so3(a, b) -> jax.Array:
-    # Unchecked: states off SO(3) (started there, or drifting) still get the formula's value.
-    return so3.geodesic_distance(a, b, tol=None)
-
-
-def _great_circle(a, b) -> jax.Array:
-    return sphere.distance(a, b)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -54,8 +48,9 @@ class Component:
       distance on the piece's manifold (default: Euclidean, with gradient 0 at 0).
     - ``unit``: what the distance measures, for labels (``"rad"`` for angles).
 
-    Use [``euclidean``][ambient.Component.euclidean], [``rotation``][ambient.Component.rotation] or
-    [``unit_vector``][ambient.Component.unit_vector] for the usual pieces.
+    Use [``euclidean``][ambient.Component.euclidean] for a Euclidean piece, and the manifold's
+    own for a piece on it: [``so3.component``][ambient.so3.component] (a rotation matrix),
+    [``sphere.component``][ambient.sphere.component] (a unit vector).
     """
 
     name: str
@@ -87,16 +82,6 @@ class Component:
         """A piece in a Euclidean space (velocities, positions)."""
         shape = (shape,) if isinstance(shape, int) else tuple(shape)
         return cls(name, shape)
-
-    @classmethod
-    def rotation(cls, name: str) -> Component:
-        """A rotation matrix, shape ``(3, 3)``, measured by the geodesic angle on SO(3)."""
-        return cls(name, (3, 3), _geodesic_so3, "rad")
-
-    @classmethod
-    def unit_vector(cls, name: str) -> Component:
-        """A unit vector of R^3, shape ``(3,)``, measured by the great-circle angle on S^2."""
-        return cls(name, (3,), _great_circle, "rad")
 
     def columns(self) -> list[str]:
         """CSV column names of the entries, row-major: ``R_11, R_12, ...`` (1-based)."""

@@ -63,7 +63,7 @@ from .sensors import SensorModel, check_initial_estimate
 
 
 def _layout(bias: bool) -> StateLayout:
-    comps = [Component.euclidean("p", 3), Component.euclidean("v", 3), Component.rotation("R")]
+    comps = [Component.euclidean("p", 3), Component.euclidean("v", 3), so3.component("R")]
     return StateLayout(tuple(comps + ([Component.euclidean("b", 3)] if bias else [])))
 
 

@@ -24,7 +24,7 @@ from .._validate import check_bool, check_shape
 
 
 def _layout(bias: bool) -> StateLayout:
-    comps = [Component.rotation("R")] + ([Component.euclidean("b", 3)] if bias else [])
+    comps = [so3.component("R")] + ([Component.euclidean("b", 3)] if bias else [])
     return StateLayout(tuple(comps))
 
 

@@ -35,6 +35,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._core.layout import Component
 from .._errors import ArgumentError, NotOnManifoldError
 from .._linalg import polar3, solve3
 from .._validate import check_finite, check_shape, is_concrete, positive_number, random_key
@@ -238,6 +239,21 @@ def geodesic_distance(r1, r2, tol: float | None = _ROTATION_TOL) -> jax.Array:
     r2 = _mat3("r2", r2)
     return _near("geodesic_distance", "r1", r1, tol,
                  lambda a: _near("geodesic_distance", "r2", r2, tol, lambda b: _angle(a.T @ b)))  # fmt: skip
+
+
+def component(name: str) -> Component:
+    """A state [``Component``][ambient.Component] holding a rotation matrix, shape ``(3, 3)``,
+    measured by the geodesic angle on SO(3) (in ``"rad"``).
+
+    The distance is [``geodesic_distance``][ambient.so3.geodesic_distance] unchecked
+    (``tol=None``): a state off SO(3) (started there, or drifting) still gets the formula's
+    value.
+    """
+    return Component(name, (3, 3), _component_distance, "rad")
+
+
+def _component_distance(a, b) -> jax.Array:
+    return geodesic_distance(a, b, tol=None)
 
 
 def frobenius_distance(r1, r2) -> jax.Array:

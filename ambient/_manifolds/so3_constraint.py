@@ -5,7 +5,7 @@ The constraint on ``R`` is ``f = R^T R - I`` flattened row-major (nine entries, 
 independent, so codimension 6), on the domain ``W = {det R > 0}``, with ``S = k_e/2 I`` so
 that ``V = k_e/4 ||R^T R - I||^2`` and ``-grad_R V = -k_e R (R^T R - I)``
 ``(rigid:tilde:eq)``. The geodesic distance on the same component is the layout's
-(``Component.rotation``).
+(``so3.component``).
 """
 
 from __future__ import annotations

@@ -14,6 +14,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._core.layout import Component
 from .._errors import ArgumentError, NotOnManifoldError
 from .._validate import check_finite, check_shape, is_concrete, positive_number, random_key
 
@@ -54,6 +55,13 @@ def distance(q1, q2) -> jax.Array:
     # atan2 keeps full accuracy near 0 and pi, where arccos(q1 . q2) does not.
     d = jnp.arctan2(jnp.linalg.norm(jnp.cross(q1, q2)), q1 @ q2)
     return jnp.where(zero, jnp.nan, d)
+
+
+def component(name: str) -> Component:
+    """A state [``Component``][ambient.Component] holding a unit vector, shape ``(3,)``,
+    measured by the great-circle angle on S^2 ([``distance``][ambient.sphere.distance], in
+    ``"rad"``)."""
+    return Component(name, (3,), distance, "rad")
 
 
 def random(key) -> jax.Array:

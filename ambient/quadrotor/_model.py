@@ -44,7 +44,7 @@ LAYOUT = StateLayout(
     (
         Component.euclidean("x", 3),
         Component.euclidean("v", 3),
-        Component.rotation("R"),
+        so3.component("R"),
         Component.euclidean("Omega", 3),
     )
 )

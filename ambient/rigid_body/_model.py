@@ -29,7 +29,7 @@ from .._validate import (
 )
 
 #: ``(R (3, 3), Omega (3,))``: the rigid body's state layout.
-LAYOUT = StateLayout((Component.rotation("R"), Component.euclidean("Omega", 3)))
+LAYOUT = StateLayout((so3.component("R"), Component.euclidean("Omega", 3)))
 _HINT = "A rigid-body state is (R.reshape(9), Omega)."
 
 
