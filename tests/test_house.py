@@ -12,6 +12,7 @@ import ast
 import importlib
 import inspect
 import pathlib
+import pkgutil
 import re
 import types
 
@@ -213,6 +214,20 @@ def test_no_module_imports_the_package_root(lazy):
     assert offenders == []
 
 
+def test_the_core_imports_no_manifold():
+    # _core is the bottom of the house: the contract and the layout know no manifold. A
+    # component carries its distance; the manifolds' modules build theirs (so3.component).
+    manifolds = ambient.so3.__name__.rpartition(".")[0]
+    assert manifolds in MODULES
+    offenders = {
+        name: sorted(m for m in _imports(name, path, lazy=True) if m.startswith(manifolds))
+        for name, path in MODULES.items()
+        if name.startswith("ambient._core")
+    }
+    assert any(name.startswith("ambient._core.") for name in offenders)
+    assert {n: m for n, m in offenders.items() if m} == {}
+
+
 def test_the_circle_search_finds_a_circle():
     assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": set()}) == [["a", "b", "c", "a"]]
     assert _cycles({"a": {"b"}, "b": set()}) == []
@@ -236,6 +251,28 @@ def test_every_model_is_a_package_with_no_second_path():
     assert not (ROOT / "models").exists()
     with pytest.raises(ModuleNotFoundError):
         importlib.import_module("ambient.models")
+
+
+@pytest.mark.parametrize("pkg", MODELS)
+def test_a_model_package_has_no_public_submodule(pkg):
+    # A model's names have one path, the package's (ambient.rigid_body.RigidBody), and no
+    # second one through a public module inside it: every module there is private.
+    module = getattr(ambient, pkg)
+    found = sorted(m.name for m in pkgutil.iter_modules(module.__path__))
+    assert found, pkg
+    assert [n for n in found if not n.startswith("_")] == [], f"public modules of ambient.{pkg}"
+
+
+def test_a_manifold_has_one_public_path():
+    # ambient.so3 and ambient.sphere, and no second path through the package that holds
+    # them: that package is private. (Read from the folder, not by importing: an editable
+    # install of another checkout would answer the import.)
+    assert {"so3", "sphere"} <= {n for n in dir(ambient) if not n.startswith("_")}
+    holder = ambient.so3.__name__.rpartition(".")[0]
+    assert holder.rpartition(".")[2].startswith("_"), holder
+    assert ambient.sphere.__name__.rpartition(".")[0] == holder
+    top = {m.name for m in pkgutil.iter_modules(ambient.__path__)}
+    assert not {n for n in top if "manifold" in n and not n.startswith("_")}
 
 
 def _public_namespaces() -> dict[str, types.ModuleType]:
@@ -263,7 +300,7 @@ def test_a_models_names_are_exported_by_its_package_only(pkg):
     assert own
     for n in own.values():
         obj = getattr(module, n)
-        assert obj.__module__.startswith(f"ambient.{pkg}."), (n, obj.__module__)
+        assert obj.__module__.startswith(f"ambient.{pkg}._"), (n, obj.__module__)
     for ns_name, ns in _public_namespaces().items():
         if ns_name == f"ambient.{pkg}":
             continue
