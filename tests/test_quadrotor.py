@@ -196,9 +196,10 @@ def test_tvlqr_past_its_horizon_is_the_infinite_horizon_lqr_at_the_final_point()
         )
     x = np.asarray(Q.hover_state((0.1, 0.0, 0.0)))
     u = np.asarray(tv.control(2.5, x))
-    np.testing.assert_allclose(
-        u, [M * G, 0, 0, 0] - K @ (x - np.asarray(Q.hover_state())), rtol=1e-7
-    )
+    # Roll and yaw torques are zero here: held to rounding of the input's scale (1e-15 of
+    # 42.6 N moves with the last bits of A^-1), as the gain above is to K's.
+    expected = [M * G, 0, 0, 0] - K @ (x - np.asarray(Q.hover_state()))
+    np.testing.assert_allclose(u, expected, rtol=1e-7, atol=1e-12 * np.abs(expected).max())
     assert np.abs(u[1:]).max() > 1e-2
 
 

@@ -220,7 +220,8 @@ def test_monte_carlo_records_the_peak_rotor_thrust_of_each_trajectory():
     by_angle = mc.by_angle("nominal", "lqr")
     assert by_angle[:, 0].sum() == 4
     # Every final status has a column, and they add up to n; a recovery is a final converged.
-    assert set(row.statuses) == {str(s) for s in ambient.Status} - {"success"}
+    # (Not "saturated": the study does not judge saturation; its peak-thrust column shows it.)
+    assert set(row.statuses) == {str(s) for s in ambient.Status} - {"success", "saturated"}
     assert sum(row.statuses.values()) == row.n == 4
     assert row.recovered * row.n == row.statuses["converged"]
     assert mc.by_tilt("nominal", "lqr")[:, 0].sum() == mc.by_yaw("nominal", "lqr")[:, 0].sum() == 4
