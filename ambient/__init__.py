@@ -43,6 +43,7 @@ from ._core.manifold import AbstractManifold as AbstractManifold
 from ._core.manifold import LevelSet as LevelSet
 from ._core.manifold import Unconstrained as Unconstrained
 from ._core.system import AbstractSystem as AbstractSystem
+from ._core.system import AbstractUnboundedSystem as AbstractUnboundedSystem
 
 # linearization and design
 from ._design.feedback import StateFeedback as StateFeedback

@@ -10,7 +10,6 @@ import os
 from pathlib import Path
 
 import hypothesis.strategies as st
-import jax.numpy as jnp
 import numpy as np
 from hypothesis import HealthCheck, settings
 from scipy.spatial.transform import Rotation
@@ -87,10 +86,9 @@ def assert_close(actual, desired, *, atol: float = 1e-14, rtol: float = 0.0) -> 
     np.testing.assert_allclose(np.asarray(actual), np.asarray(desired), rtol=rtol, atol=atol)
 
 
-class FlatSystem(ambient.AbstractSystem):
+class FlatSystem(ambient.AbstractUnboundedSystem):
     """A test model on R^n with nothing but its dynamics: unconstrained, the standard
-    metrics, no input metrics, no state bounds, no input limits, nothing derived. Subclasses
-    give ``state_dim``, ``input_dim`` and ``dynamics``."""
+    metrics. Subclasses give ``state_dim``, ``input_dim`` and ``dynamics``."""
 
     @property
     def layout(self):
@@ -102,15 +100,3 @@ class FlatSystem(ambient.AbstractSystem):
 
     def metrics(self, x, x_ref):
         return self.standard_metrics(x, x_ref)
-
-    def input_metrics(self, x, u):
-        return {}
-
-    def state_margin(self, x, x_ref):
-        return jnp.inf
-
-    def input_excess(self, x, u):
-        return jnp.zeros(())
-
-    def prepare(self):
-        return self

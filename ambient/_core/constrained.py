@@ -25,7 +25,7 @@ from .._validate import (
 )
 from .layout import StateLayout
 from .manifold import LevelSet
-from .system import AbstractSystem
+from .system import AbstractUnboundedSystem
 
 
 def _output_shape(name: str, fn, *args) -> tuple[int, ...]:
@@ -59,7 +59,7 @@ def _constraint_weight(S, q: int) -> np.ndarray:
     return arr
 
 
-class ConstrainedSystem(AbstractSystem):
+class ConstrainedSystem(AbstractUnboundedSystem):
     """The modified ambient system ``dx/dt = X(x, u) - grad V(x)``, ``V = 1/2 f^T S f``.
 
     **Arguments:**
@@ -157,22 +157,6 @@ class ConstrainedSystem(AbstractSystem):
         """[``standard_metrics``][ambient.AbstractSystem.standard_metrics]: ``err`` and
         ``drift``."""
         return self.standard_metrics(x, x_ref)
-
-    def input_metrics(self, x, u) -> dict[str, jax.Array]:
-        """No input metrics: ``{}``."""
-        return {}
-
-    def state_margin(self, x, x_ref) -> jax.Array:
-        """No state bounds: ``inf``."""
-        return jnp.asarray(jnp.inf)
-
-    def input_excess(self, x, u) -> jax.Array:
-        """No input limits: ``0``."""
-        return jnp.zeros(())
-
-    def prepare(self):
-        """Nothing derived: ``self``."""
-        return self
 
 
 def _manifold_dim(manifold_dim, n: int, q: int) -> int:

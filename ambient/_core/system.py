@@ -313,6 +313,31 @@ class AbstractSystem(eqx.Module):
         return check_shape("u", u, (self.input_dim,))
 
 
+class AbstractUnboundedSystem(AbstractSystem):
+    """A system with no input metrics, no state bounds, no input limits and nothing derived
+    from its fields: it gives [``input_metrics``][ambient.AbstractSystem.input_metrics]
+    (``{}``), [``state_margin``][ambient.AbstractSystem.state_margin] (``inf``),
+    [``input_excess``][ambient.AbstractSystem.input_excess] (``0``) and
+    [``prepare``][ambient.AbstractSystem.prepare] (``self``), so a model built on it writes
+    only its layout, manifold, dynamics and metrics."""
+
+    def input_metrics(self, x, u) -> dict[str, jax.Array]:
+        """No input metrics: ``{}``."""
+        return {}
+
+    def state_margin(self, x, x_ref) -> jax.Array:
+        """No state bounds: ``inf``."""
+        return jnp.asarray(jnp.inf)
+
+    def input_excess(self, x, u) -> jax.Array:
+        """No input limits: ``0``."""
+        return jnp.zeros(())
+
+    def prepare(self):
+        """Nothing derived: ``self``."""
+        return self
+
+
 # Compiled, not op by op: the check that x0 is a regular point of M comes before every
 # linearization (0.8 s of a quadrotor hover design op by op).
 @eqx.filter_jit

@@ -17,7 +17,7 @@ import jax
 import jax.numpy as jnp
 
 from .._core.layout import Component, StateLayout
-from .._core.system import AbstractSystem
+from .._core.system import AbstractUnboundedSystem
 from .._manifolds import so3
 from .._manifolds.so3_constraint import SO3Constraint, check_gain
 from .._validate import check_bool, check_shape
@@ -28,27 +28,12 @@ def _layout(bias: bool) -> StateLayout:
     return StateLayout(tuple(comps))
 
 
-class AbstractProcess(AbstractSystem):
+class AbstractProcess(AbstractUnboundedSystem):
     """What the estimators' process models share (here and ``navigation.py``): the standard
     metrics, no input metrics, no state bounds."""
 
     def metrics(self, x, x_ref) -> dict[str, jax.Array]:
         return self.standard_metrics(x, x_ref)
-
-    def input_metrics(self, x, u) -> dict[str, jax.Array]:
-        return {}
-
-    def state_margin(self, x, x_ref) -> jax.Array:
-        """No state bounds: ``inf``."""
-        return jnp.asarray(jnp.inf)
-
-    def input_excess(self, x, u) -> jax.Array:
-        """No input limits: ``0``."""
-        return jnp.zeros(())
-
-    def prepare(self):
-        """Nothing derived: ``self``."""
-        return self
 
 
 class _SO3Part(AbstractProcess):

@@ -18,7 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._core.layout import Component, StateLayout, safe_norm
-from .._core.system import AbstractSystem
+from .._core.system import AbstractUnboundedSystem
 from .._linalg import solve3
 from .._manifolds import so3
 from .._manifolds.so3_constraint import SO3Constraint, check_gain
@@ -61,7 +61,7 @@ def _attitude_metrics(x, x_ref) -> dict[str, jax.Array]:
     }
 
 
-class AbstractRigidBody(AbstractSystem):
+class AbstractRigidBody(AbstractUnboundedSystem):
     """What every rigid-body model shares: the state, SO(3) x R^3 and its constraint term.
 
     Subclasses give [``dynamics``][ambient.AbstractSystem.dynamics] and the fields ``inertia`` and
@@ -86,22 +86,6 @@ class AbstractRigidBody(AbstractSystem):
         """``err_R = ||R - R_ref||``, ``err_Omega = ||Omega - Omega_ref||`` and the drift
         ``||R^T R - I||`` (all Frobenius; their gradients at zero error are 0, not NaN)."""
         return _attitude_metrics(x, x_ref)
-
-    def input_metrics(self, x, u) -> dict[str, jax.Array]:
-        """No input metrics: ``{}``."""
-        return {}
-
-    def state_margin(self, x, x_ref) -> jax.Array:
-        """No state bounds: ``inf``."""
-        return jnp.asarray(jnp.inf)
-
-    def input_excess(self, x, u) -> jax.Array:
-        """No input limits: ``0``."""
-        return jnp.zeros(())
-
-    def prepare(self):
-        """Nothing derived: ``self``."""
-        return self
 
     # -- physics shared by the models ----------------------------------------------------
     def torque_free_input(self, x) -> jax.Array:
