@@ -158,18 +158,23 @@ def _require_rotation(fn: str, name: str, a, tol) -> jax.Array | None:
     return is_rotation(a, tol)
 
 
-def _near(fn: str, name: str, a, tol, formula) -> jax.Array:
-    """``formula(a)`` for a rotation ``a`` within ``tol`` (``None``: any matrix); a concrete
-    non-rotation raises; a traced one within ``NEAR_TOL`` gives ``formula`` at its nearest
-    rotation, anything else NaN."""
+def _answerable(fn: str, name: str, a, tol) -> tuple[jax.Array, jax.Array | None]:
+    """``(m, valid)``: the matrix to evaluate for ``a`` and whether the answer stands
+    (``None``: unchecked). A concrete non-rotation raises; a traced ``a`` within ``tol`` is
+    itself, one within ``NEAR_TOL`` is its nearest rotation, anything else is not valid."""
     ok = _require_rotation(fn, name, a, tol)
     if ok is None or is_concrete(a):
-        return formula(a) if ok is None else jnp.where(ok, formula(a), jnp.nan)
+        return a, ok
     near = is_rotation(a, max(float(tol), NEAR_TOL))
     # The safe argument keeps the discarded branch (and its gradient) finite.
     nearest = polar3(jnp.where(near & ~ok, a, jnp.eye(3, dtype=a.dtype)))
-    value = jnp.where(ok, formula(a), formula(nearest))
-    return jnp.where(near, value, jnp.nan)
+    return jnp.where(ok, a, nearest), near
+
+
+def _near(fn: str, name: str, a, tol, formula) -> jax.Array:
+    """``formula`` of ``a`` as ``_answerable`` gives it, NaN where that is not valid."""
+    m, valid = _answerable(fn, name, a, tol)
+    return formula(m) if valid is None else jnp.where(valid, formula(m), jnp.nan)
 
 
 def log(r, tol: float | None = _ROTATION_TOL) -> jax.Array:
@@ -237,8 +242,10 @@ def geodesic_distance(r1, r2, tol: float | None = _ROTATION_TOL) -> jax.Array:
     computes the angle of ``r1^T r2`` by the formula for any matrices."""
     r1 = _mat3("r1", r1)
     r2 = _mat3("r2", r2)
-    return _near("geodesic_distance", "r1", r1, tol,
-                 lambda a: _near("geodesic_distance", "r2", r2, tol, lambda b: _angle(a.T @ b)))  # fmt: skip
+    m1, ok1 = _answerable("geodesic_distance", "r1", r1, tol)
+    m2, ok2 = _answerable("geodesic_distance", "r2", r2, tol)
+    d = _angle(m1.T @ m2)
+    return d if ok1 is None or ok2 is None else jnp.where(ok1 & ok2, d, jnp.nan)
 
 
 def component(name: str) -> Component:
